@@ -203,12 +203,18 @@ def test_gazed_asd_command(tmp_path):
 
     back = rc(ann)
     assert back.info.width == 700 and len(back.audio) > 16000 * 5   # audio kept
-    # the box is drawn: green where speaking (BGR), at the box's left edge
-    k = next(i for i, s in enumerate(t["scores"]) if s > 1.0)
-    frame = back.frames[min(len(back.frames) - 1, int(round(t["frames"][k] / 25 * 30)))].image
-    bx = t["boxes"][k]
-    edge = frame[int((bx[1] + bx[3]) / 2), max(0, int(round(bx[0]))) - 1: int(round(bx[0])) + 2]
-    assert (edge[:, 1] > 150).any() and (edge[:, 2] < 100).any()
+    # the box is drawn at its left edge: green (BGR) where speaking, red where not
+    def edge(k):
+        frame = back.frames[min(len(back.frames) - 1, int(round(t["frames"][k] / 25 * 30)))].image
+        bx = t["boxes"][k]
+        return frame[int((bx[1] + bx[3]) / 2), max(0, int(round(bx[0]))) - 1: int(round(bx[0])) + 2].astype(int)
+
+    speaking = edge(next(i for i, s in enumerate(t["scores"]) if s > 1.0))
+    assert ((speaking[:, 1] > 150) & (speaking[:, 2] < 100)).any(), speaking
+    quiet = [i for i in range(2, len(t["scores"]) - 2) if max(t["scores"][i - 2: i + 3]) < -1.0]
+    assert quiet, "face4 has pauses"
+    silent = edge(quiet[len(quiet) // 2])
+    assert ((silent[:, 2] > 150) & (silent[:, 1] < 100)).any(), silent
 
 
 @pytest.mark.parametrize("name", ["face1", "face4"])

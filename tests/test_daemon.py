@@ -268,6 +268,11 @@ def test_sigterm_stops_cleanly_and_plays_the_demo_without_a_camera(tmp_path):
     proc = start(args, tmp_path, env)
     try:
         wait_health(sock, proc)
+        # the run-time path is onnxruntime and numpy: torch is never loaded
+        maps = Path(f"/proc/{proc.pid}/maps")
+        if maps.exists():
+            mapped = maps.read_text()
+            assert "onnxruntime" in mapped and "libtorch" not in mapped
         # stop it in the middle of a move if one comes soon
         deadline = time.monotonic() + 4.0
         while time.monotonic() < deadline and not query(str(sock))["motion"]["moving"]:

@@ -155,21 +155,85 @@ def test_corrupt_files(tmp_path):
     cut.write_bytes(data[: len(data) // 3])
     with pytest.raises(MediaError):
         media.probe(cut)
+    with pytest.raises(MediaError):
         list(media.iter_video(cut))
+    with pytest.raises(MediaError):
         media.read_audio(cut)
 
 
-def test_cli_reports_bad_files_in_one_line(tmp_path):
-    junk = tmp_path / "junk.avi"
-    junk.write_bytes(b"\x00" * 1000)
-    for path in (tmp_path / "missing.mp4", junk):
-        r = subprocess.run([sys.executable, "-m", "gazed", "asd", str(path), "--json", str(tmp_path / "o.json")],
-                           capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2, r.stderr
-        lines = [ln for ln in r.stderr.splitlines() if ln.startswith("gazed:")]
-        assert len(lines) == 1 and lines[0].startswith("gazed: error:"), r.stderr
-        assert "Traceback" not in r.stderr
-        assert not (tmp_path / "o.json").exists()
+def _asd_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gazed", "asd", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def _bad_input(kind: str, tmp: Path, face1) -> tuple[Path, list[str], str]:
+    """A bad `gazed asd` call: (video, extra args, what the error says)."""
+    import av
+
+    if kind == "missing":
+        return tmp / "missing.mp4", [], "no such file"
+    if kind == "junk":
+        (tmp / "junk.avi").write_bytes(b"\x00" * 1000)
+        return tmp / "junk.avi", [], "cannot be decoded"
+    if kind == "text":
+        (tmp / "notes.mp4").write_text("not a video\n")
+        return tmp / "notes.mp4", [], "notes.mp4"
+    if kind == "no-audio":
+        media.write_video(tmp / "silent.mp4", [f.image for f in face1.frames[:10]], 25.0, None)
+        return tmp / "silent.mp4", [], "no audio"
+    if kind == "no-video":
+        with av.open(str(tmp / "sound.m4a"), "w") as c:
+            s = c.add_stream("aac", rate=16000)
+            s.layout = "mono"
+            media._encode_audio(c, s, face1.audio[:16000], 16000)
+        return tmp / "sound.m4a", [], "no video"
+    video = tmp / "clip.mp4"
+    video.write_bytes((DATA / "face1.mp4").read_bytes())
+    if kind == "json-over-video":
+        return video, ["--json", str(video)], "must not overwrite the input video"
+    if kind == "annotate-unknown-format":
+        return video, ["--annotate", str(tmp / "out.txt")], "name it .mp4"
+    if kind == "annotate-is-json":
+        return video, ["--annotate", str(tmp / "o.json")], "different files"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["missing", "junk", "text", "no-audio", "no-video", "json-over-video",
+                                  "annotate-unknown-format", "annotate-is-json"])
+def test_cli_reports_bad_input_in_one_line(tmp_path, face1, kind):
+    video, extra, says = _bad_input(kind, tmp_path, face1)
+    before = video.read_bytes() if video.exists() else None
+    args = [str(video), "--json", str(tmp_path / "o.json"), *extra]
+    if "--json" in extra:
+        args = [str(video), *extra]
+    r = _asd_cli(*args)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("gazed:")]
+    assert len(lines) == 1 and lines[0].startswith("gazed: error:"), r.stderr
+    assert says in lines[0], lines[0]
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o.json").exists()
+    if before is not None:
+        assert video.read_bytes() == before          # the input is never touched
+
+
+def test_cli_warns_about_a_truncated_file(tmp_path, face1):
+    """A file cut in the middle (mkv keeps its declared duration) is scored as far as it
+    decodes, and the user is told it ends early."""
+    whole = tmp_path / "whole.mkv"
+    media.write_video(whole, [f.image for f in face1.frames[:100]], 25.0, face1.audio[:64000])
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mkv"
+    cut.write_bytes(data[: len(data) // 2])
+    r = _asd_cli(str(cut), "--json", str(tmp_path / "o.json"))
+    assert r.returncode == 0, r.stderr
+    assert "truncated?" in r.stderr and "declares 4." in r.stderr, r.stderr
+    import json
+
+    out = json.loads((tmp_path / "o.json").read_text())
+    assert 1.0 < out["decoded_s"] < 3.0
+    r = _asd_cli(str(whole), "--json", str(tmp_path / "o.json"))
+    assert r.returncode == 0 and "truncated?" not in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize("ext", ["mkv", "avi"])

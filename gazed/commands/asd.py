@@ -15,6 +15,9 @@ import argparse
 from gazed.config import Config
 from gazed.errors import GazedError
 
+#: containers that take the annotated video's H.264 and AAC streams
+ANNOTATE_SUFFIXES = (".mp4", ".mov", ".mkv", ".m4v")
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("video", metavar="VIDEO", help="video file with an audio track")
@@ -44,11 +47,19 @@ def main(args: argparse.Namespace, config: Config) -> int:
     from gazed.perception import media
     from gazed.perception.offline import analyze_file, annotate
 
+    video = Path(args.video).resolve()
     _writable(args.json, "--json")
+    if Path(args.json).resolve() == video:
+        raise GazedError("--json must not overwrite the input video")
     if args.annotate:
         _writable(args.annotate, "--annotate")
-        if Path(args.annotate).resolve() == Path(args.video).resolve():
+        if Path(args.annotate).resolve() == video:
             raise GazedError("--annotate must not overwrite the input video")
+        if Path(args.annotate).resolve() == Path(args.json).resolve():
+            raise GazedError("--annotate and --json must be different files")
+        if Path(args.annotate).suffix.lower() not in ANNOTATE_SUFFIXES:
+            raise GazedError(f"--annotate {args.annotate}: the annotated video is H.264 with AAC audio; "
+                             f"name it {' / '.join(ANNOTATE_SUFFIXES)}")
     media.probe(args.video)  # a bad file fails here, before any model loads
     progress = not args.no_progress and sys.stderr.isatty()
     result = analyze_file(args.video, config, progress=progress, protocol=args.protocol)

@@ -286,7 +286,10 @@ def annotate_file(
     info = probe(src)
     rate_q = Fraction(info.fps).limit_denominator(1001)
     tb = 1 / rate_q  # the encoder's own time base: one tick per nominal frame
-    out = av.open(str(dst), mode="w")
+    try:
+        out = av.open(str(dst), mode="w")
+    except (ValueError, av.error.FFmpegError) as err:   # an unknown container: ValueError
+        raise MediaError(f"{dst}: cannot write the annotated video ({err})") from None
     try:
         vs = out.add_stream("libx264", rate=rate_q)
         vs.width, vs.height = info.width - info.width % 2, info.height - info.height % 2

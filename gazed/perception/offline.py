@@ -243,8 +243,28 @@ def analyze_file(path: str | Path, config: Config, progress: bool = False,
     info = media.probe(path)
     audio = media.read_audio(path, RATE)
     total = int(round(info.duration * FPS)) or None
-    return analyze_source(lambda: media.iter_video(path), audio, config, model=model,
-                          total=total, progress=progress, protocol=protocol)
+    decoded = [0.0]                       # where the decodable video ends, seconds
+
+    def frames() -> Iterable[VideoFrame]:
+        for vf in media.iter_video(path):
+            decoded[0] = max(decoded[0], vf.t)
+            yield vf
+
+    result = analyze_source(frames, audio, config, model=model,
+                            total=total, progress=progress, protocol=protocol)
+    result["decoded_s"] = round(decoded[0] + 1.0 / info.fps, 3)
+    _warn_if_truncated(path, info.duration, result["decoded_s"], len(audio) / RATE)
+    return result
+
+
+def _warn_if_truncated(path: str | Path, duration: float, video_s: float, audio_s: float) -> None:
+    """A cut-off file decodes up to its cut: say so, since its tracks end early."""
+    import logging
+
+    if duration > 0 and min(video_s, audio_s) < duration - max(1.0, 0.05 * duration):
+        logging.getLogger("gazed").warning(
+            "%s: declares %.1f s but its video decodes to %.1f s and its audio to %.1f s "
+            "(truncated?); scored what could be decoded", path, duration, video_s, audio_s)
 
 
 def annotate(path: str | Path, out: str | Path, result: dict, progress: bool = False) -> None:

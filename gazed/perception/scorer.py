@@ -15,7 +15,8 @@ frames and audio. It is stateful across calls, so a call costs what is new:
    (i.e. while it is one of the 6 newest frames of its track);
 5. MFCC of the buffer's audio, once per call;
 6. the ONNX Light-ASD (`asd_model.StreamingScorer`): audio encoder once, all
-   faces as one batch, per-frame visual work of the previous call reused.
+   faces as one batch (reusing the previous call's per-frame visual work is
+   available, `reuse=True`, and off: it changes the scores, see the README).
 
 With a head-mounted camera the snapshot carries the head's pose at each frame;
 every box is then carried between frames by the head's rotation
