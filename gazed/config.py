@@ -10,18 +10,20 @@ from __future__ import annotations
 import os
 import tomllib
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt, ValidationError
 
 from gazed import paper
 from gazed.errors import ConfigError
 
 ENV_CONFIG = "GAZED_CONFIG"
 
+Beta = Annotated[float, Field(ge=0, lt=1)]
+
 
 class Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
 
 
 class PathsConfig(Section):
@@ -50,8 +52,8 @@ class TrainConfig(Section):
 
     seed: int = 0
     latent_dim: int = Field(paper.LATENT_DIM, ge=1)
-    vae_hidden: list[int] = Field(default_factory=lambda: list(paper.VAE_HIDDEN), min_length=1)
-    mlp_hidden: list[int] = Field(default_factory=lambda: list(paper.MLP_HIDDEN), min_length=1)
+    vae_hidden: list[PositiveInt] = Field(default_factory=lambda: list(paper.VAE_HIDDEN), min_length=1)
+    mlp_hidden: list[PositiveInt] = Field(default_factory=lambda: list(paper.MLP_HIDDEN), min_length=1)
     lambda_pos: float = Field(paper.LAMBDA_POS, ge=0)
     lambda_kl: float = Field(paper.LAMBDA_KL, ge=0)
     vae_epochs: int = Field(paper.VAE_EPOCHS, ge=1)
@@ -59,7 +61,7 @@ class TrainConfig(Section):
     vae_lr: float = Field(paper.VAE_LR, gt=0)
     mlp_epochs: int = Field(paper.MLP_EPOCHS, ge=1)
     mlp_lr: float = Field(paper.MLP_LR, gt=0)
-    betas: tuple[float, float] = paper.ADAM_BETAS
+    betas: tuple[Beta, Beta] = paper.ADAM_BETAS         # Adam's, each in [0, 1)
     min_frames: int = Field(5, ge=1)                    # shorter recordings are not movements
     # Not in the paper (see gazed/motion/train.py): the fixation MLP's loss also
     # penalises the decoded trajectory's end-point error (deg^2), on the training

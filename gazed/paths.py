@@ -16,3 +16,20 @@ def models_dir(configured: str = "models") -> Path:
     env = os.environ.get(ENV_MODELS)
     p = Path(env) if env else Path(configured)
     return p if p.is_absolute() else REPO_ROOT / p
+
+
+def output_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
+    """Create an output folder up front, before long work, so a bad `--out` is one
+    clear error (`GazedError`) and not a traceback after the work is done."""
+    from gazed.errors import GazedError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise GazedError(f"{flag} {p}: exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise GazedError(f"{flag} {p}: cannot create the folder ({err.strerror or err})") from None
+    if not os.access(p, os.W_OK):
+        raise GazedError(f"{flag} {p}: the folder is not writable")
+    return p

@@ -138,3 +138,21 @@ def test_negative_numbers_in_any_notation_and_joint_limits(capsys):
     assert rc == 0 and json.loads(out)["yaw"][-1] == pytest.approx(-1000.0, abs=0.01)
     rc, out, _ = _run(["motion", "generate", "--yaw", "100", "--pitch", "0", "--start", "50", "0", "--json"], capsys)
     assert rc == 0 and json.loads(out)["yaw"][-1] == pytest.approx(119.5 - 50, abs=0.01)
+
+
+@pytest.mark.parametrize("argv", [
+    ["eval", "motion", "--out", "{file}"],
+    ["eval", "motion", "--out", "/proc/gazed-no-such/x"],
+    ["dataset", "show", "trajectories.npz", "--out", "{file}"],
+    ["motion", "generate", "--model", "{cut}", "--yaw", "1", "--pitch", "1"],
+    ["eval", "motion", "--model", "{cut}", "--out", "{dir}"],
+    ["eval", "motion", "--data", "{cut}", "--out", "{dir}"],
+])
+def test_bad_output_folders_and_truncated_files_are_one_line_exit_2(tmp_path, capsys, argv):
+    """Checked before the work starts, so nothing long runs to end in a traceback."""
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "cut.npz").write_bytes((REPO_ROOT / "models" / "motion" / "motion.npz").read_bytes()[:3000])
+    argv = [a.format(file=tmp_path / "file", cut=tmp_path / "cut.npz", dir=tmp_path / "o") for a in argv]
+    rc, _, err = _run(argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("gazed: error: "), err

@@ -58,8 +58,18 @@ def test_bad_files_are_user_errors(tmp_path):
     with pytest.raises(data.DatasetError, match="no such dataset"):
         data.load_dataset(tmp_path / "missing.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(data.DatasetError, match="not a readable"):
+    with pytest.raises(data.DatasetError, match="not an .npz dataset"):
         data.load_dataset(tmp_path / "junk.npz")
+    whole = data.DEFAULT_DATASET.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(whole[:3000])            # a truncated copy
+    with pytest.raises(data.DatasetError, match="not a readable"):
+        data.load_dataset(tmp_path / "cut.npz")
+    np.savez(tmp_path / "fps2.npz", deltas_deg=np.zeros((3, 2)), offsets=np.array([0, 3]), fps=np.array([30.0, 25.0]))
+    with pytest.raises(data.DatasetError, match="fps must be one number"):
+        data.load_dataset(tmp_path / "fps2.npz")
+    np.savez(tmp_path / "fpss.npz", deltas_deg=np.zeros((3, 2)), offsets=np.array([0, 3]), fps=np.str_("abc"))
+    with pytest.raises(data.DatasetError, match="fps must be one number"):
+        data.load_dataset(tmp_path / "fpss.npz")
     np.savez(tmp_path / "nokeys.npz", x=np.zeros(3))
     with pytest.raises(data.DatasetError, match="missing key"):
         data.load_dataset(tmp_path / "nokeys.npz")
@@ -71,3 +81,10 @@ def test_bad_files_are_user_errors(tmp_path):
              offsets=np.array([0, 2]), fps=30.0)
     with pytest.raises(data.DatasetError):
         data.load_dataset(tmp_path / "obj.npz")
+
+
+def test_a_bare_name_finds_the_shipped_data_but_a_mistyped_path_does_not(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert data.resolve_dataset("trajectories.npz") == data.DEFAULT_DATASET
+    with pytest.raises(data.DatasetError, match="no such dataset"):
+        data.resolve_dataset("typo_dir/trajectories.npz")

@@ -92,6 +92,25 @@ def test_joint_limits_clamp_the_end_pose(gen):
     assert not t2.clamped and t2.end == pytest.approx((10.0, 5.0))
 
 
+@pytest.mark.parametrize("start,target", [((0.0, 0.0), (119.5, 0.0)), ((0.0, 0.0), (0.0, -38.5)),
+                                          ((5.0, 0.0), (0.0, -38.0)), ((-60.0, 10.0), (-59.5, 19.5)),
+                                          ((100.0, 15.0), (50.0, 20.0))])
+def test_every_sample_of_the_path_stays_inside_the_joint_limits(gen, start, target):
+    """A human overshoot near a limit must not ask the joint for more than it has:
+    the end pose alone is not enough (these targets overshoot it unclamped)."""
+    free = gen.generate(*target, start=start)
+    t = gen.generate(*target, start=start, limits=NAO_HEAD)
+    left_range = any(NAO_HEAD.clamp(*q)[2] for q in free.offset(*start)[1:])
+    path = t.offset(*start)
+    for y, p in path[1:]:                              # [0] is the measured start pose
+        lo, hi = NAO_HEAD.pitch_range(y)
+        assert NAO_HEAD.yaw_min - 1e-9 <= y <= NAO_HEAD.yaw_max + 1e-9 and lo - 1e-9 <= p <= hi + 1e-9
+    held = NAO_HEAD.clamp(*(np.array(start) + free.end))[:2]
+    assert path[-1] == pytest.approx(held, abs=1e-6)
+    assert left_range                                  # the case tests something
+    assert any("overshoot" in n for n in t.notes)
+
+
 def test_deterministic_and_rejects_non_finite(gen):
     a, b = gen.generate(12.3, -4.5), gen.generate(12.3, -4.5)
     assert np.array_equal(a.positions, b.positions)

@@ -15,13 +15,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace, config: Config) -> int:
     import json
-    from pathlib import Path
 
     import numpy as np
 
     from gazed.dataset import summary as sm
     from gazed.errors import GazedError
     from gazed.motion.data import load_dataset_with_fps, resolve_dataset
+    from gazed.paths import output_dir
 
     path = resolve_dataset(args.dataset)
     trajs, fps = load_dataset_with_fps(path)
@@ -29,15 +29,18 @@ def main(args: argparse.Namespace, config: Config) -> int:
         extras = {k: z[k] for k in z.files if k in ("stream_deg", "markers_s", "spans", "source",
                                                    "orientation", "camera", "hilight_source")}
     stream = extras.get("stream_deg")
+    if stream is not None and (stream.ndim != 2 or stream.shape[1] != 2 or not np.issubdtype(stream.dtype, np.number)):
+        raise GazedError(f"{path}: stream_deg must be (N, 2) numbers, got {stream.dtype} of shape {stream.shape}")
     spans = extras.get("spans")
+    if spans is not None and (spans.ndim != 2 or spans.shape[1] != 2):
+        spans = None                                # only drawn; a malformed one is left out
+    markers = extras.get("markers_s")
+    if markers is not None and not np.issubdtype(markers.dtype, np.number):
+        raise GazedError(f"{path}: markers_s must be numbers, got {markers.dtype}")
     info = {k: str(extras[k]) for k in ("source", "orientation", "camera", "hilight_source") if k in extras}
     if "markers_s" in extras:
         info["markers_s"] = [float(m) for m in extras["markers_s"]]
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise GazedError(f"{out}: cannot create output folder ({err.strerror or err})") from None
+    out = output_dir(args.out)
     summ = sm.summarize(trajs, fps, config.train.min_frames, stream=stream, spans=spans,
                         extra={"file": str(path), **info})
     title = f"{path.name}" + (f" - {info['source']} ({info['orientation']})" if "source" in info else "")

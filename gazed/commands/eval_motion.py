@@ -30,10 +30,11 @@ def main(args: argparse.Namespace, config: Config) -> int:
     from gazed.motion import data
     from gazed.motion.evaluate import run_eval
     from gazed.motion.generator import MotionGenerator
-    from gazed.paths import REPO_ROOT, models_dir
+    from gazed.paths import REPO_ROOT, models_dir, output_dir
 
     if args.prior_samples < 1 or args.grid < 5:
         raise GazedError("--prior-samples must be >= 1 and --grid >= 5")
+    output_dir(args.out)
     human, sources, fps = [], [], None
     for name in args.data or [None]:
         p = data.resolve_dataset(name)

@@ -40,7 +40,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
     from gazed.evaluation import naturalness
     from gazed.motion import data
     from gazed.motion.generator import MotionGenerator
-    from gazed.paths import models_dir
+    from gazed.paths import models_dir, output_dir
 
     src = data.resolve_dataset(args.data)
     human, fps = data.load_dataset_with_fps(src)
@@ -51,10 +51,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
     gen = MotionGenerator.load(path, config.motion)
     n_grid = len(naturalness.grid_targets(args.grid[0], args.grid[1], gen.alpha))
     total = len(naturalness.CONTROLLERS) * (len(moves) + n_grid)
-    try:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise GazedError(f"--out {args.out}: cannot create ({err.strerror or err})") from None
+    output_dir(args.out)
     with tqdm(total=total, desc="executing moves", unit="move", file=sys.stderr, leave=False) as bar:
         doc = naturalness.run(args.out, gen, config, human, fps, grid=args.grid, figures=not args.no_figures,
                               progress=bar, model=str(path), human_source=str(src))

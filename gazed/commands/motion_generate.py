@@ -99,6 +99,9 @@ def main(args: argparse.Namespace, config: Config) -> int:
         if t.clamped:
             print(f"gazed: note: target {t.requested} from {start} is beyond the Nao's joint limits; "
                   f"clamped to {tuple(round(v, 2) for v in t.target)}", file=sys.stderr)
+        for note in t.notes:
+            if note.startswith("overshoot"):
+                print(f"gazed: note: target {t.requested}: {note}", file=sys.stderr)
     if args.json:
         doc = [t.to_json(with_target=True) for t in trajs] if many else trajs[0].to_json()
         print(json.dumps(doc))

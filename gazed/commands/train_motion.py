@@ -28,11 +28,10 @@ def main(args: argparse.Namespace, config: Config) -> int:
     import platform
     import sys
     import time
-    from pathlib import Path
 
     from gazed.errors import GazedError
     from gazed.motion import data
-    from gazed.paths import REPO_ROOT, models_dir
+    from gazed.paths import REPO_ROOT, models_dir, output_dir
 
     try:
         import torch  # noqa: F401
@@ -76,6 +75,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
     if len(data.movements(trajs, cfg.min_frames)) < 2:
         raise GazedError(f"need at least 2 movements of >= {cfg.min_frames} frames in the data")
 
+    out = output_dir(args.out if args.out else models_dir(config.paths.models_dir) / config.motion.model)
     bar = tqdm(total=cfg.vae_epochs + cfg.mlp_epochs, desc="train motion", unit="epoch",
                file=sys.stderr, dynamic_ncols=True)
 
@@ -108,7 +108,6 @@ def main(args: argparse.Namespace, config: Config) -> int:
         "torch": torch.__version__,
         "python": platform.python_version(),
     }
-    out = Path(args.out) if args.out else models_dir(config.paths.models_dir) / config.motion.model
     save_model(out, result.arrays, info)
     print(json.dumps({"out": str(out), "movements": info["n_movements"],
                       "raw_grid_endpoint_rmse_deg": info["raw_grid_endpoint_rmse_deg"],

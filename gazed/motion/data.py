@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ def resolve_dataset(name: str | os.PathLike | None) -> Path:
     if p.exists():
         return p
     cand = ASSETS_DIR / "head_motion" / p.name
-    if not p.is_absolute() and cand.exists():
+    if p.name == str(name) and cand.exists():      # a bare name only: a mistyped path stays an error
         return cand
     raise DatasetError(f"{p}: no such dataset file")
 
@@ -67,7 +68,9 @@ def _read(path: Path) -> dict[str, np.ndarray]:
             return {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise DatasetError(f"{path}: no such dataset file") from None
-    except (OSError, ValueError, EOFError) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        if "pickled" in str(err):                   # numpy's words for "not an .npz at all"
+            raise DatasetError(f"{path}: not an .npz dataset") from None
         raise DatasetError(f"{path}: not a readable .npz dataset ({err})") from None
 
 
@@ -94,7 +97,10 @@ def load_dataset_with_fps(path: str | os.PathLike | None = None) -> tuple[list[n
         raise DatasetError(f"{p}: offsets must be increasing integers from 0 to len(deltas_deg)")
     if not np.all(np.isfinite(deltas)):
         raise DatasetError(f"{p}: deltas_deg has non-finite values")
-    fps = float(z["fps"])
+    fps_arr = np.asarray(z["fps"])
+    if fps_arr.size != 1 or not np.issubdtype(fps_arr.dtype, np.number):
+        raise DatasetError(f"{p}: fps must be one number, got {fps_arr.dtype} of shape {fps_arr.shape}")
+    fps = float(fps_arr.reshape(()))
     if not fps > 0:
         raise DatasetError(f"{p}: fps must be positive, got {fps}")
     convention = str(z["convention"]) if "convention" in z else "recording"

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,6 +106,19 @@ def correct_endpoint(deltas: np.ndarray, target: np.ndarray) -> np.ndarray:
     return d + w[..., None] * resid[..., None, :]
 
 
+def _clamp_path(d: np.ndarray, start: tuple[float, float] | None, limits) -> tuple[np.ndarray, int]:
+    """Hold every sample of the path inside the joints' range, not only its end:
+    a human overshoot near a limit would otherwise ask the joint for more than it has.
+    Returns the (T, 2) deltas of the clamped path and how many samples it moved."""
+    s0 = np.asarray(start if start is not None else (0.0, 0.0), dtype=np.float64)
+    pos = s0 + np.cumsum(d, axis=0)
+    held = np.array([limits.clamp(float(y), float(p))[:2] for y, p in pos])
+    moved = int(np.count_nonzero(np.any(np.abs(held - pos) > 1e-9, axis=1)))
+    if not moved:
+        return d, 0
+    return np.diff(np.vstack([s0, held]), axis=0), moved
+
+
 @dataclass
 class _Plan:
     target: np.ndarray      # where the trajectory must end (after clamping)
@@ -151,7 +165,7 @@ class MotionGenerator:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
             raise ModelError(f"{f}: no motion model (train one with `gazed train motion`)") from None
-        except (OSError, ValueError, EOFError) as err:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise ModelError(f"{f}: unreadable motion model ({err})") from None
         info_path = f.parent / INFO_FILE
         try:
@@ -238,6 +252,11 @@ class MotionGenerator:
             notes.append("target clamped to the joint limits")
         if plan.scale > 1.0:
             notes.append(f"beyond the human range: human trajectory scaled x{plan.scale:.2f}")
+        path_clamped = 0
+        if limits is not None:
+            d, path_clamped = _clamp_path(d, start, limits)
+            if path_clamped:
+                notes.append(f"overshoot held at the joint limits on {path_clamped} sample(s)")
         return Trajectory.from_deltas(d, self.fps, target=(float(plan.target[0]), float(plan.target[1])),
                                       requested=(float(yaw_deg), float(pitch_deg)),
                                       clamped=plan.clamped, notes=tuple(notes))

@@ -86,8 +86,8 @@ class Trajectory:
 
     def to_json(self, with_target: bool = False) -> dict:
         d: dict = {"fps": float(self.fps),
-                   "yaw": [round(float(v), 4) for v in self.yaw],
-                   "pitch": [round(float(v), 4) for v in self.pitch]}
+                   "yaw": [round(float(v), 4) + 0.0 for v in self.yaw],       # + 0.0: no "-0.0"
+                   "pitch": [round(float(v), 4) + 0.0 for v in self.pitch]}
         if with_target:
             d["target"] = list(self.requested if self.requested is not None else self.end)
             if self.clamped:
