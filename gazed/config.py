@@ -8,11 +8,12 @@ key, with its dotted path and the reason, raised as `ConfigError`.
 from __future__ import annotations
 
 import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveInt, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt, ValidationError, field_validator
 
 from gazed import paper
 from gazed.errors import ConfigError
@@ -20,6 +21,8 @@ from gazed.errors import ConfigError
 ENV_CONFIG = "GAZED_CONFIG"
 
 Beta = Annotated[float, Field(ge=0, lt=1)]
+#: a qi endpoint: tcp://host:port, tcps:// for NAOqi 2.9's TLS port, [v6] hosts allowed
+QI_URL = re.compile(r"^tcps?://([A-Za-z0-9._-]+|\[[0-9A-Fa-f:.]+\]):[0-9]{1,5}$")
 
 
 class Section(BaseModel):
@@ -152,6 +155,7 @@ class RobotConfig(Section):
     """The robot: a simulated head or a Nao over qi."""
 
     backend: Literal["fake", "qi"] = "fake"
+    # NAOqi's address: tcp://host:port (tcps:// for NAOqi 2.9's TLS port)
     url: str = "tcp://nao.local:9559"
     stiffness: float = Field(1.0, ge=0, le=1)
     stiffness_on_exit: float = Field(1.0, ge=0, le=1)
@@ -161,6 +165,13 @@ class RobotConfig(Section):
     call_timeout_s: float = Field(2.0, gt=0)            # a qi call slower than this = robot lost
     play: Literal["stream", "interpolation"] = "interpolation"  # trajectories: one timed interpolation, or streamed set-points
     stream_speed_fraction: float = Field(1.0, gt=0, le=1)  # setAngles speed fraction of streamed set-points
+
+    @field_validator("url")
+    @classmethod
+    def _qi_url(cls, v: str) -> str:
+        if not QI_URL.match(v):
+            raise ValueError("expected tcp://HOST:PORT (or tcps://), e.g. tcp://nao.local:9559")
+        return v
 
 
 class HealthConfig(Section):
@@ -190,7 +201,7 @@ def _describe(err: ValidationError) -> str:
     parts = []
     for e in err.errors():
         path = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        reason = "unknown key" if e["type"] == "extra_forbidden" else e["msg"]
+        reason = "unknown key" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
         if e["type"] != "extra_forbidden" and "input" in e and not isinstance(e["input"], dict):
             reason += f" (got {e['input']!r})"
         parts.append(f"{path}: {reason}")

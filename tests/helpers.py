@@ -51,9 +51,9 @@ def raw_request(path, payload: bytes, shut: bool = True) -> dict:
     return json.loads(data)
 
 
-def sigterm(proc: subprocess.Popen, timeout: float = 10.0) -> tuple[int, float]:
-    """SIGTERM a daemon and wait: (exit status, seconds it took)."""
+def sigterm(proc: subprocess.Popen, timeout: float = 10.0, sig: int = signal.SIGTERM) -> tuple[int, float]:
+    """SIGTERM (or `sig`) a daemon and wait: (exit status, seconds it took)."""
     t0 = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     rc = proc.wait(timeout=timeout)
     return rc, time.monotonic() - t0

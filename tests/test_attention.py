@@ -98,6 +98,21 @@ def test_silence_hold_stays_on_the_last_speaker():
     assert att.choose([quiet[1]], W, H, (0, 0)) is None
 
 
+def test_hold_is_on_the_speaker_even_when_the_sampling_looked_elsewhere():
+    """A near tie samples the listener now and then; the silence after it holds on the
+    face that spoke (the top score), not on wherever the last sample happened to fall."""
+    close = [F(1, box_at(100, 240), 0.5), F(2, box_at(540, 240), 0.0)]
+    quiet = [F(1, box_at(100, 240), -3.0), F(2, box_at(540, 240), -2.0)]
+    att = Attention(beta=2, hfov_deg=90, mount="static", silence_threshold=-1.0, on_silence="hold", seed=0)
+    looked_at_listener = 0
+    for _ in range(40):
+        c = att.choose(close, W, H, (0, 0))
+        looked_at_listener += c.face_id == 2
+        held = att.choose(quiet, W, H, (0, 0))
+        assert held.held and held.face_id == 1
+    assert looked_at_listener > 0                        # the case the test is about happened
+
+
 @dataclass
 class FS:
     track_id: int

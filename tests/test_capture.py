@@ -174,8 +174,10 @@ def test_microphone_without_a_device_is_one_line():
     assert msg.startswith("no audio device") and "\n" not in msg
     try:
         import sounddevice  # noqa: F401
-    except OSError:
+    except OSError:                       # no PortAudio here: the message says what to install
         assert msg == "no audio device (install libportaudio2)"
+    else:                                 # PortAudio (CI installs it where it can): the device is named
+        assert "9999" in msg, msg
 
 
 def test_sounddevice_is_imported_only_to_open_a_microphone():

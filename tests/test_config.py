@@ -22,6 +22,8 @@ from gazed.errors import ConfigError
     ("[train]\nmlp_hidden = []\n", ["train.mlp_hidden"]),
     ("[attention]\nbeta = -2\n", ["attention.beta"]),
     ("[robot]\nbackend = 'ros'\n", ["robot.backend"]),
+    ("[robot]\nurl = 'http://nao.local'\n", ["robot.url: expected tcp://HOST:PORT"]),
+    ("[robot]\nurl = 'nao.local:9559'\n", ["robot.url"]),
     ("[camera\nhfov_deg = 90\n", ["not valid TOML"]),
 ])
 def test_bad_values_are_named(tmp_path, text, says):
@@ -60,3 +62,11 @@ def test_missing_unreadable_and_env_config(tmp_path, monkeypatch):
     monkeypatch.setenv("GAZED_CONFIG", str(good))
     assert load_config().camera.hfov_deg == 70.0
 
+
+
+@pytest.mark.parametrize("url", ["tcp://nao.local:9559", "tcp://127.0.0.1:9559", "tcps://10.0.0.5:9503",
+                                 "tcp://[::1]:9559"])
+def test_qi_urls_that_are_accepted(tmp_path, url):
+    good = tmp_path / "good.toml"
+    good.write_text(f"[robot]\nurl = '{url}'\n")
+    assert load_config(good).robot.url == url

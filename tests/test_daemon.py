@@ -306,6 +306,46 @@ def test_sigterm_stops_cleanly_and_plays_the_demo_without_a_camera(tmp_path):
     assert messages[-1] == "STOPPING=1"
 
 
+def test_sigint_with_idle_health_clients_connected_exits_0_quietly(tmp_path):
+    """Ctrl-C (SIGINT) as SIGTERM: exit 0 within 2 s, socket removed; health clients that
+    connected and never asked are dropped without a traceback in the journal."""
+    import signal
+
+    cfg = write_config(tmp_path)
+    sock = tmp_path / "gazed.sock"
+    proc = start(["--config", str(cfg), "--dry-run", "--source", str(SCENE), "--duration", "60"], tmp_path)
+    idle = []
+    try:
+        wait_health(sock, proc)
+        for _ in range(3):
+            c = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            c.connect(str(sock))
+            idle.append(c)
+        time.sleep(0.2)
+        rc, took = sigterm(proc, sig=signal.SIGINT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for c in idle:
+            c.close()
+    err = (tmp_path / "stderr.txt").read_text()
+    assert rc == 0 and took < 2.0, err[-2000:]
+    assert not sock.exists()
+    assert "Traceback" not in err and "Exception in callback" not in err, err[-3000:]
+
+
+def test_sigint_while_starting_exits_0(tmp_path):
+    import signal
+
+    for delay in (0.4, 0.7, 1.0):                # models loading, the loop not yet running
+        proc = start(["--config", str(write_config(tmp_path)), "--dry-run", "--source", str(SCENE)], tmp_path)
+        time.sleep(delay)
+        rc, _ = sigterm(proc, sig=signal.SIGINT)
+        err = (tmp_path / "stderr.txt").read_text()
+        assert rc == 0, (delay, err[-2000:])
+        assert "Traceback" not in err
+
+
 # ---- bad input: one line, exit status 2 --------------------------------------------------
 
 def run_cli(args, tmp: Path):
@@ -334,7 +374,23 @@ def test_bad_inputs(tmp_path):
     assert not (tmp_path / "r.jsonl").exists()                 # a failed start leaves no empty record
     assert_one_line(*run_cli(["--config", str(cfg), "--dry-run", "--source", str(junk)], tmp_path), "junk.mp4")
     assert_one_line(*run_cli(["--config", str(write_config(tmp_path, camera={"device": 97}))], tmp_path), "camera 97")
-    assert_one_line(*run_cli(["--config", str(write_config(tmp_path, audio={"device": 9999}))], tmp_path), "no audio device")
+    try:
+        import sounddevice  # noqa: F401
+        mic = "9999"                       # PortAudio is here: the configured device is the one named
+    except OSError:
+        mic = "install libportaudio2"
+    assert_one_line(*run_cli(["--config", str(write_config(tmp_path, audio={"device": 9999}))], tmp_path),
+                    "no audio device", mic)
+    # a device the user named is never replaced by the demo, dry run or not
+    if not has_live_input(write_config(tmp_path)):
+        assert_one_line(*run_cli(["--config", str(write_config(tmp_path, camera={"device": 97})), "--dry-run"],
+                                 tmp_path), "camera 97")
+    # a failed start leaves an existing record as it was
+    kept = tmp_path / "kept.jsonl"
+    kept.write_text('{"t": 1.0, "type": "joints", "yaw": 0, "pitch": 0}\n')
+    assert_one_line(*run_cli(["--config", str(cfg), "--dry-run", "--source", "nope.mp4", "--record", str(kept)],
+                             tmp_path), "nope.mp4")
+    assert kept.read_text().startswith('{"t": 1.0')
     assert_one_line(*run_cli(["--config", str(write_config(tmp_path, asd={"interval_s": -1}))], tmp_path), "asd.interval_s")
     assert_one_line(*run_cli(["--config", str(write_config(tmp_path, camera={"mount": "ceiling"}))], tmp_path), "camera.mount")
     assert_one_line(*run_cli(["--config", str(write_config(tmp_path, asd={"workers": 2})), "--dry-run"], tmp_path), "asd.workers")

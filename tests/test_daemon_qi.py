@@ -208,10 +208,12 @@ def test_starts_degraded_without_the_robot_and_picks_it_up(tmp_path):
         h = wait_health(sock, proc, lambda h: h["state"] == "degraded")
         assert not h["robot"]["connected"] and "unreachable" in h["robot"]["detail"]
         assert any("unreachable" in r for r in h["reasons"])
+        time.sleep(1.5)                                  # a status line (every 1 s) while degraded
         robot = start_fake_robot(url, tmp_path / "robot.jsonl")
         h = wait_health(sock, proc, lambda h: h["state"] == "ok", timeout=10)
         assert h["robot"]["connected"]
         wait_health(sock, proc, lambda h: h["motion"]["moves"] >= 1, timeout=15)
+        time.sleep(1.2)                                  # and one once it is ok again
         rc, took = sigterm(proc)
     finally:
         if proc.poll() is None:
@@ -222,6 +224,10 @@ def test_starts_degraded_without_the_robot_and_picks_it_up(tmp_path):
     err = (tmp_path / "stderr.txt").read_text()
     assert rc == 0, err[-2000:]
     assert took < 2.0
+    # the console's status line gives the verdict health gives, with its reason
+    status = [line.split("status: ", 1)[1] for line in err.splitlines() if "status: " in line]
+    assert any(s.startswith("degraded (robot:") and "unreachable" in s for s in status), status
+    assert status[-1].startswith("ok;"), status
     # the robot layer says it once, not once per retry (the daemon's status lines repeat the state)
     assert sum("gazed.robot" in line and "unreachable" in line for line in err.splitlines()) == 1
     calls = [json.loads(x)["call"] for x in (tmp_path / "robot.jsonl").read_text().splitlines()]

@@ -99,7 +99,7 @@ class Attention:
         self.silence_threshold = silence_threshold
         self.on_silence = on_silence
         self.rng = np.random.default_rng(seed)
-        self.last_face_id: int | None = None
+        self.last_speaker_id: int | None = None   # the top face of the last tick that was not silent
 
     def choose(self, faces: Sequence[Face], width: int, height: int,
                head: tuple[float, float], initial: tuple[float, float] = (0.0, 0.0)) -> Choice | None:
@@ -110,8 +110,11 @@ class Attention:
         silent = all(s < self.silence_threshold for s in scores)
         probs = softmax(scores, self.beta)
         held = False
+        top_i = int(np.argmax(scores))
+        if not silent:
+            self.last_speaker_id = faces[top_i].track_id
         if silent and self.on_silence == "hold":
-            match = [i for i, f in enumerate(faces) if f.track_id == self.last_face_id]
+            match = [i for i, f in enumerate(faces) if f.track_id == self.last_speaker_id]
             if not match:
                 return None
             i, held = match[0], True
@@ -123,8 +126,6 @@ class Attention:
         left, top = pixel_to_angles(x1, y1, width, height, self.hfov_deg)
         right, bottom = pixel_to_angles(x2, y2, width, height, self.hfov_deg)
         base = head if self.mount == "head" else initial
-        self.last_face_id = face.track_id
-        top_i = int(np.argmax(scores))
         return Choice(face_id=face.track_id, yaw=base[0] + rel_yaw, pitch=base[1] + rel_pitch,
                       rel_yaw=rel_yaw, rel_pitch=rel_pitch, probability=float(probs[i]),
                       score=scores[i], silent=silent, held=held,

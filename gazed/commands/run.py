@@ -51,7 +51,9 @@ def _sources(args: argparse.Namespace, config: Config):
             log.warning("--loop applies to a replayed file; the live camera and microphone run as they are")
         return live
     except DeviceError as err:
-        if not args.dry_run:
+        chosen = [f"[{name}] device" for name, sec in (("camera", config.camera), ("audio", config.audio))
+                  if "device" in sec.model_fields_set]
+        if not args.dry_run or chosen:        # a device the user named must be there, dry run or not
             raise
         demo = ASSETS_DIR / DEMO_SCENE
         if not demo.exists():
@@ -93,7 +95,7 @@ def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | 
     socket_path = str(health_socket or resolve_socket(config.health.socket, create=True))
     check_socket_path(socket_path)
     recorder = Recorder(args.record)
-    recorder.open()
+    recorder.check()                          # opened (and truncated) only once every input is good
     try:
         sources, label, is_file = _sources(args, config)
         listeners = []
@@ -112,17 +114,19 @@ def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | 
         if mount == "auto":
             mount = "static" if is_file and not listeners else "head"
         generator = load_generator(config)
-        return Daemon(config, sources=sources, robot=robots.create(config, dry_run=args.dry_run),
-                      make_scorer=make_scorer_factory(config), generator=generator,
-                      recorder=recorder, mount=mount, health_socket=socket_path,
-                      duration=args.duration, source_label=label, pose_listeners=listeners)
+        daemon = Daemon(config, sources=sources, robot=robots.create(config, dry_run=args.dry_run),
+                        make_scorer=make_scorer_factory(config), generator=generator,
+                        recorder=recorder, mount=mount, health_socket=socket_path,
+                        duration=args.duration, source_label=label, pose_listeners=listeners)
+        recorder.open()
+        return daemon
     except BaseException:
         recorder.discard_if_empty()
         raise
 
 
 def _exit_quietly(signum, frame) -> None:
-    raise SystemExit(0)   # SIGTERM while starting up: nothing to stop yet, leave cleanly
+    raise SystemExit(0)   # SIGTERM or SIGINT while starting up: nothing to stop yet, leave cleanly
 
 
 def main(args: argparse.Namespace, config: Config) -> int:
@@ -132,7 +136,8 @@ def main(args: argparse.Namespace, config: Config) -> int:
     from gazed.daemon.lean import defer_matplotlib
 
     defer_matplotlib()   # MediaPipe drags in pyplot for drawing helpers the daemon never uses: -35 MB
-    previous = signal.signal(signal.SIGTERM, _exit_quietly)  # until the loop installs its own
+    # until the loop installs its own handlers
+    previous = {sig: signal.signal(sig, _exit_quietly) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         daemon = build_daemon(args, config)
         try:
@@ -153,4 +158,5 @@ def main(args: argparse.Namespace, config: Config) -> int:
             os._exit(code)
         return code
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -115,7 +115,7 @@ class Daemon:
 
         # state
         self.t_start = time.monotonic()
-        self.state = "starting"
+        self.phase = "starting"                   # starting -> running -> stopping (health: _health_state)
         self.last_error = ""
         self.in_flight = 0
         self.head: tuple[float, float] | None = None
@@ -344,7 +344,7 @@ class Daemon:
     def _first_scored(self) -> None:
         age = procinfo.process_age()
         self.first_score_s = age if age is not None else time.monotonic() - self.t_start
-        self.state = "ok"
+        self.phase = "running"
         sdnotify.notify("READY=1\nSTATUS=scoring")
         log.info("first snapshot scored %.2f s after start: ready", self.first_score_s)
 
@@ -503,9 +503,14 @@ class Daemon:
         p50, p95 = self._latency_ms(50), self._latency_ms(95)
         lat = "n/a" if p50 is None else f"p50 {p50:.0f} ms p95 {p95:.0f} ms"
         rob = self.robot.status()
-        return (f"{self.state}; scoring {self.scores.rate(now, self._score_since()):.1f}/s ({lat}), "
+        state, reasons = self._health_state()       # the same verdict `gazed health` gives
+        if self.phase == "stopping":
+            state = "stopping"
+        elif reasons:
+            state += " (" + "; ".join(reasons) + ")"
+        return (f"{state}; scoring {self.scores.rate(now, self._score_since()):.1f}/s ({lat}), "
                 f"dropped {self.dropped}; moves {self.moves}, skipped {self.skipped}; head {head}; "
-                f"capture {cap}; robot {'ok' if rob.connected else 'DOWN: ' + rob.detail}")
+                f"capture {cap}; robot {'ok' if rob.connected else 'DOWN'}")
 
     def _score_since(self) -> float | None:
         return None if self.cpu_steady is None else self.cpu_steady.t0
@@ -611,7 +616,7 @@ class Daemon:
     async def _shutdown(self) -> None:
         t0 = time.monotonic()
         sdnotify.notify("STOPPING=1")
-        self.state = "stopping"
+        self.phase = "stopping"
         for s in self.sources:
             s.stop()
         if self._move is not None and not self._move.done():

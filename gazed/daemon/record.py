@@ -7,6 +7,7 @@ exit, so a run that is stopped by a signal still leaves a complete file.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -17,13 +18,28 @@ class Recorder:
     def __init__(self, path: str | Path | None) -> None:
         self.path = Path(path) if path else None
         self._f: TextIO | None = None
+        self.opened = False                 # only a file this run opened may be discarded
         self.lines = 0
+
+    def check(self) -> None:
+        """Fail early, without touching an existing file, if the record cannot be written."""
+        if self.path is None:
+            return
+        p = self.path
+        if p.is_dir():
+            raise GazedError(f"--record {p}: is a directory")
+        parent = p.parent if str(p.parent) else Path(".")
+        if not parent.is_dir():
+            raise GazedError(f"--record {p}: folder {parent} does not exist")
+        if not os.access(p if p.exists() else parent, os.W_OK):
+            raise GazedError(f"--record {p}: cannot be written (permission denied)")
 
     def open(self) -> None:
         if self.path is None:
             return
         try:
             self._f = open(self.path, "w", encoding="utf-8", buffering=1 << 16)
+            self.opened = True
         except OSError as err:
             raise GazedError(f"--record {self.path}: cannot be written ({err.strerror or err})") from None
 
@@ -46,7 +62,7 @@ class Recorder:
     def discard_if_empty(self) -> None:
         """A run that failed before recording anything leaves no empty file behind."""
         self.close()
-        if self.path is not None and self.lines == 0:
+        if self.path is not None and self.opened and self.lines == 0:
             try:
                 self.path.unlink()
             except OSError:

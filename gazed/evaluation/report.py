@@ -256,6 +256,7 @@ def fig_report(path: Path, rec: Record, truth: Truth | None, res: dict, dpi: int
     if len(j):
         ya.plot(j[:, 0], j[:, 1], color="k", lw=1.4)
         pa.plot(j[:, 0], j[:, 2], color="k", lw=1.4)
+        ea.set_xlim(min(0.0, float(j[0, 0])), float(j[-1, 0]) + 0.5)   # the record's span, not the truth's
     has_target_only = has_traj = False
     for a, b, st in extra["spans"]:
         tr = st.get("trajectory")

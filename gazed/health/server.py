@@ -25,6 +25,7 @@ from gazed.errors import GazedError
 log = logging.getLogger("gazed.health")
 
 MAX_REQUEST = 1024
+MAX_SOCKET_PATH = 108          # sizeof(sockaddr_un.sun_path) on Linux, the NUL included
 READ_TIMEOUT_S = 2.0
 
 
@@ -57,6 +58,9 @@ def resolve_socket(configured: str, create: bool = False) -> Path:
 def check_socket_path(path: str | os.PathLike) -> Path:
     """Fail early, with one line, when the socket cannot be created there."""
     p = Path(path)
+    if len(os.fsencode(p)) >= MAX_SOCKET_PATH:
+        raise GazedError(f"health socket {p}: path too long for a Unix socket "
+                         f"({len(os.fsencode(p))} bytes, at most {MAX_SOCKET_PATH - 1})")
     if not p.parent.is_dir():
         raise GazedError(f"health socket {p}: directory {p.parent} does not exist")
     if not os.access(p.parent, os.W_OK | os.X_OK):
@@ -90,6 +94,7 @@ class HealthServer:
         self._server: asyncio.base_events.Server | None = None
         self.requests = 0
         self.bad_requests = 0
+        self._clients: set[asyncio.Task] = set()      # connections being served
 
     async def start(self) -> None:
         p = check_socket_path(self.path)
@@ -105,16 +110,20 @@ class HealthServer:
         os.chmod(p, 0o600)
 
     async def _handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        if task is not None:
+            self._clients.add(task)
         try:
             reply = await self._answer(reader)
             writer.write((json.dumps(reply) + "\n").encode())
             await asyncio.wait_for(writer.drain(), READ_TIMEOUT_S)
+        except asyncio.CancelledError:
+            pass                      # the daemon is stopping (close()): drop the client quietly
         except Exception as err:  # a client that vanished: its problem, not ours
             log.debug("health client: %s", err)
         finally:
             writer.close()
-            with contextlib.suppress(Exception):
-                await asyncio.wait_for(writer.wait_closed(), 1.0)
+            self._clients.discard(task)
 
     async def _answer(self, reader: asyncio.StreamReader) -> dict[str, Any]:
         self.requests += 1
@@ -141,8 +150,14 @@ class HealthServer:
         return {"error": why}
 
     async def close(self) -> None:
+        """Stop listening, drop the clients still connected, remove the socket."""
         if self._server is not None:
             self._server.close()
+            clients = list(self._clients)
+            for t in clients:
+                t.cancel()
+            if clients:
+                await asyncio.wait(clients, timeout=0.5)
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(self._server.wait_closed(), 0.5)
             self._server = None
