@@ -77,6 +77,13 @@ def test_socket_directory_must_exist(tmp_path):
     assert "\n" not in str(err.value)
 
 
+def test_a_socket_path_too_long_for_unix_sockets_is_refused_up_front(tmp_path):
+    long_dir = tmp_path / ("d" * 120)
+    long_dir.mkdir()
+    with pytest.raises(GazedError, match="too long for a Unix socket"):
+        check_socket_path(long_dir / "h.sock")
+
+
 def test_stale_socket_is_replaced_and_a_live_one_refused(sock):
     stale = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     stale.bind(str(sock))
