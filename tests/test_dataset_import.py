@@ -255,6 +255,31 @@ def test_import_command_prints_a_summary(tmp_path, capsys):
     assert (tmp_path / "m.npz").exists()
 
 
+def test_import_that_cuts_nothing_warns_in_one_line(tmp_path, capsys):
+    """The walking sample moves but never settles: the file is still written (the
+    stream is useful) and the exit status is 0, with one warning saying why and what to do."""
+    out_npz = tmp_path / "walk.npz"
+    assert cli(["dataset", "import", str(GOPRO), "--out", str(out_npz)]) == 0
+    cap = capsys.readouterr()
+    assert out_npz.exists()
+    warn = [ln for ln in cap.err.splitlines() if ln.startswith("gazed: warning:")]
+    assert len(warn) == 1 and "gazed: warning" not in cap.out
+    w = warn[0]
+    assert "no trajectory could be cut from gopro_max_heromode.mp4" in w
+    assert "never settles" in w and "20 frames" in w and "0.0175 deg/frame" in w
+    assert "holding still for about 0.7 s" in w
+    # the span of 316 frames at 30 Hz is 315 / 30 s, not 316 / 30
+    assert "316 frames at 30 Hz (10.50 s" in cap.out and "10.53" not in cap.out
+
+
+def test_import_with_cuts_does_not_warn(tmp_path, capsys):
+    n = len(read_telemetry(GOPRO).streams["CORI"].t)
+    head, _ = _scripted_head(n)
+    rec = _with_head_motion(tmp_path / "scripted.mp4", head)
+    assert cli(["dataset", "import", str(rec), "--out", str(tmp_path / "s.npz")]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
 # --- bad input: one line, exit 2 ---
 
 def test_video_without_gpmf(capsys, tmp_path):
@@ -372,6 +397,30 @@ def test_cut_and_layout_on_a_synthetic_stream(tmp_path):
     with np.load(out, allow_pickle=False) as z:
         assert z["offsets"].tolist() == np.cumsum([0] + [len(t) for t in res.trajectories]).tolist()
         assert z["spans"].shape == (len(TARGETS), 2)
+
+
+def test_movements_too_long_are_stored_as_dropped_spans(tmp_path):
+    short, _ = synthetic_stream(TARGETS[:2])
+    long_, _ = synthetic_stream([(40.0, 10.0)], move=80, start=short[-1])
+    stream = np.concatenate([short, long_[1:]])
+    res = build(Path("long.mp4"), _head(stream), np.zeros(0))
+    assert len(res.trajectories) == 2 and len(res.too_long) == 1
+    a, b = res.too_long[0]
+    assert b - a > 60
+    out = save(res, tmp_path / "long.npz")
+    with np.load(out, allow_pickle=False) as z:
+        assert z["dropped_spans"].dtype == np.int64 and z["dropped_spans"].tolist() == [[a, b]]
+    assert len(load_dataset(out)) == 2
+    # nothing but a too-long movement: the reason says so
+    only, _ = synthetic_stream([(40.0, 10.0)], move=80)
+    res = build(Path("only.mp4"), _head(only), np.zeros(0))
+    assert res.trajectories == [] and "longer than 60 frames" in res.why_no_trajectory()
+    with np.load(save(res, tmp_path / "only.npz"), allow_pickle=False) as z:
+        assert z["dropped_spans"].shape == (1, 2)
+    # no movement too long: an empty (0, 2) array, not a missing key
+    with np.load(save(build(Path("s.mp4"), _head(short), np.zeros(0)), tmp_path / "s.npz"),
+                 allow_pickle=False) as z:
+        assert z["dropped_spans"].shape == (0, 2) and z["dropped_spans"].dtype == np.int64
 
 
 def test_markers_split_the_stream_into_trials():

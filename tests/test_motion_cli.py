@@ -46,6 +46,7 @@ def test_generate_targets_file(tmp_path, capsys):
     ('[[1, "a"]]', "item 0"),
     ("[[1, 2, 3]]", "item 0"),
     ("[[true, 2]]", "item 0"),
+    ("[]", "no targets"),
 ])
 def test_bad_targets_file_is_one_line_exit_2(tmp_path, capsys, content, needle):
     f = tmp_path / "t.json"
@@ -105,7 +106,8 @@ def test_eval_motion_missing_model_is_one_line(tmp_path, capsys):
     assert rc == 2 and "gazed train motion" in err and len(err.strip().splitlines()) == 1
 
 
-def test_eval_motion_compares_models_and_datasets(tmp_path, capsys):
+def test_eval_motion_compares_models_on_one_dataset(tmp_path, capsys):
+    """Several --model with one --data (or none): every model against the same human data."""
     import shutil
 
     from gazed.motion import data
@@ -115,14 +117,161 @@ def test_eval_motion_compares_models_and_datasets(tmp_path, capsys):
     mine = data.save_dataset(tmp_path / "mine.npz", data.load_dataset()[:30])
     out = tmp_path / "eval"
     rc, _, _ = _run(["eval", "motion", "--out", str(out), "--model", str(REPO_ROOT / "models" / "motion"),
-                     "--model", str(other), "--data", str(mine), "--data", str(data.DEFAULT_DATASET),
-                     "--grid", "5", "--prior-samples", "5", "--no-figures"], capsys)
+                     "--model", str(other), "--data", str(mine), "--grid", "5", "--prior-samples", "5",
+                     "--no-figures"], capsys)
     assert rc == 0
     m = json.loads((out / "metrics.json").read_text())
     assert len(m["models"]) == 2
     a, b = m["models"].values()
     assert a["raw_endpoint_rmse_deg"] == b["raw_endpoint_rmse_deg"] == m["raw_endpoint_rmse_deg"]
-    assert m["human_trajectories"] == 30 + 174 and len(m["human_data"]) == 2
+    assert m["human_trajectories"] == a["human_trajectories"] == b["human_trajectories"] == 30
+    assert len(m["human_data"]) == 1 and a["data"] == b["data"]
+    assert a["model_choice"]["how"] == b["model_choice"]["how"] == "given"
+    assert m["comparison"]["same_human_data"] is True
+
+
+def test_eval_motion_pairs_models_and_datasets_by_position(tmp_path, capsys):
+    """As many --model as --data: each model against the dataset at its position."""
+    import shutil
+
+    from gazed.motion import data
+
+    other = tmp_path / "other_model"
+    shutil.copytree(REPO_ROOT / "models" / "motion", other)
+    mine = data.save_dataset(tmp_path / "mine.npz", data.load_dataset()[:30])
+    out = tmp_path / "eval"
+    rc, _, err = _run(["eval", "motion", "--out", str(out), "--model", str(REPO_ROOT / "models" / "motion"),
+                       "--model", str(other), "--data", str(mine), "--data", str(data.DEFAULT_DATASET),
+                       "--grid", "5", "--prior-samples", "5", "--no-figures"], capsys)
+    assert rc == 0
+    m = json.loads((out / "metrics.json").read_text())
+    a, b = m["models"].values()
+    assert a["model"] == "models/motion" and b["model"] == str(other)
+    assert a["data"][0]["sha256"] == data.sha256(mine) and a["human_trajectories"] == 30
+    assert b["data"][0]["sha256"] == data.sha256(data.DEFAULT_DATASET) and b["human_trajectories"] == 174
+    assert m["human_trajectories"] == 30 and m["raw_endpoint_rmse_deg"] == a["raw_endpoint_rmse_deg"]
+    assert "mine.npz: model models/motion (given: --model #1)" in err
+    assert "trajectories.npz: model " + str(other) + " (given: --model #2)" in err
+
+
+def test_eval_motion_data_finds_or_trains_a_model_per_dataset(tmp_path, capsys):
+    """`--data` without `--model`: the shipped data finds models/motion (its
+    training.json names exactly that file), a new dataset has no model and one
+    is trained now (fast [train] settings); both are compared on the same figures."""
+    from gazed.motion import data
+    from helpers import write_toml
+
+    shipped = data.load_dataset()
+    mirrored = data.save_dataset(tmp_path / "mirrored.npz", [t * [-1.0, 1.0] for t in shipped])
+    cfg = write_toml(tmp_path / "fast.toml", {"train": {"vae_epochs": 5, "mlp_epochs": 5}})
+    out = tmp_path / "eval"
+    argv = ["--config", str(cfg), "eval", "motion", "--out", str(out), "--data", str(mirrored),
+            "--data", str(data.DEFAULT_DATASET), "--grid", "5", "--prior-samples", "10"]
+    rc, printed, err = _run(argv, capsys)
+    assert rc == 0, err
+    trained = out / "models" / "mirrored"
+    assert f"mirrored.npz: training a model into {trained}" in err
+    assert "trajectories.npz: model models/motion (found models/motion" in err
+    info = json.loads((trained / "training.json").read_text())
+    assert [d["sha256"] for d in info["data"]] == [data.sha256(mirrored)]
+    assert info["hyper_parameters"]["vae_epochs"] == 5 and info["hyper_parameters"]["mlp_epochs"] == 5
+
+    m = json.loads((out / "metrics.json").read_text())
+    a, b = m["models"].values()
+    assert a["model"] == str(trained) and a["model_choice"]["how"] == "trained"
+    assert b["model"] == "models/motion" and b["model_choice"] == {"how": "found", "folder": "models/motion"}
+    assert a["data"][0]["sha256"] == data.sha256(mirrored) and a["trained_on"] == info["data"]
+    assert b["data"][0]["sha256"] == data.sha256(data.DEFAULT_DATASET)
+    assert a["human_trajectories"] == b["human_trajectories"] == 174
+    for k in ("raw_endpoint_rmse_deg", "raw_endpoint_max_deg", "endpoint_rmse_deg", "endpoint_max_deg"):
+        assert m[k] == a[k]                                     # the top level is the first model's
+    assert b["raw_endpoint_rmse_deg"] < 1.0 < a["raw_endpoint_rmse_deg"]   # 5 epochs against 500
+    assert a["endpoint_max_deg"] < 0.5 and b["endpoint_max_deg"] < 0.5
+    assert m["human_data"] == [a["data"][0]["path"]]
+
+    # the comparison figures overlay both models and both datasets
+    cmp = m["comparison"]
+    assert cmp["same_human_data"] is False and cmp["models"] == [a["model"], b["model"]]
+    for panel in ("main_sequence", "duration", "synchrony", "smoothness", "velocity_profile"):
+        assert cmp["drawn"][panel] == ["human: mirrored.npz", "human: trajectories.npz", a["model"], b["model"]]
+    assert cmp["drawn"]["raw_grid_error"] == [a["model"], b["model"]]
+    assert len(cmp["drawn"]["prior_samples"]) == 4
+    for f in ("compare_models.png", "compare_prior_samples.png"):
+        assert (out / f).stat().st_size > 50_000
+    assert m["figures"][:2] == ["compare_models.png", "compare_prior_samples.png"]
+    assert len(m["figures"]) == 2 + 6 + 6
+    assert {f.split("/")[0] for f in m["figures"][2:]} == {"mirrored", "trajectories"}
+    for f in m["figures"]:
+        assert (out / f).stat().st_size > 10_000
+    assert json.loads(printed)["figures"] == m["figures"]
+
+    # again: the model trained into DIR/models is found now, not trained twice
+    rc, _, err = _run(argv + ["--no-figures"], capsys)
+    assert rc == 0
+    assert f"mirrored.npz: model {trained} (found {trained}" in err and "training a model" not in err
+
+
+def test_eval_motion_data_finds_a_model_under_the_models_dir(tmp_path, capsys, monkeypatch):
+    """A model folder whose training.json names exactly the dataset (by sha256) is used;
+    one trained on that dataset and another is not."""
+    import shutil
+
+    from gazed.motion import data
+
+    mine = data.save_dataset(tmp_path / "mine.npz", data.load_dataset()[:50])
+    models = tmp_path / "models"
+    for name, files in (("both", [mine, data.DEFAULT_DATASET]), ("only_mine", [mine])):
+        shutil.copytree(REPO_ROOT / "models" / "motion", models / name)
+        info = json.loads((models / name / "training.json").read_text())
+        info["data"] = [{"path": str(f), "sha256": data.sha256(f)} for f in files]
+        (models / name / "training.json").write_text(json.dumps(info))
+    monkeypatch.setenv("GAZED_MODELS", str(models))
+    out = tmp_path / "eval"
+    rc, _, err = _run(["eval", "motion", "--out", str(out), "--data", str(mine), "--grid", "5",
+                       "--prior-samples", "5", "--no-figures"], capsys)
+    assert rc == 0, err
+    assert f"mine.npz: model {models / 'only_mine'} (found {models / 'only_mine'}" in err
+    m = json.loads((out / "metrics.json").read_text())
+    (only,) = m["models"].values()
+    assert only["model_choice"]["how"] == "found" and only["human_trajectories"] == 50
+    assert not (out / "models").exists()
+
+
+def test_eval_motion_model_and_data_counts_must_pair(tmp_path, capsys):
+    from gazed.motion import data
+
+    mine = data.save_dataset(tmp_path / "mine.npz", data.load_dataset()[:30])
+    rc, _, err = _run(["eval", "motion", "--out", str(tmp_path / "e"), "--model", str(REPO_ROOT / "models" / "motion"),
+                       "--data", str(mine), "--data", str(data.DEFAULT_DATASET)], capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and "1 --model for 2 --data" in lines[0]
+
+
+def test_config_values_the_model_overrides_are_warned_once(tmp_path, caplog):
+    from gazed.config import load_config
+    from gazed.motion.generator import MotionGenerator
+    from helpers import write_toml
+
+    model = REPO_ROOT / "models" / "motion"
+    cases = [
+        ({"motion": {"fps": 25.0, "alpha_yaw": 0.03}}, ["fps = 25", "alpha_yaw = 0.03"]),
+        ({"motion": {"fps": 30.0, "alpha_yaw": 1 / 35, "alpha_pitch": 0.04}}, []),   # set, and equal
+        ({"train": {"seed": 1}}, []),                                                # defaults
+    ]
+    for i, (sections, needles) in enumerate(cases):
+        cfg = load_config(write_toml(tmp_path / f"c{i}.toml", sections))
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="gazed"):
+            gen = MotionGenerator.load(model, cfg.motion)
+        warned = [r for r in caplog.records if r.name == "gazed"]
+        assert gen.fps == 30.0 and gen.alpha[0] == pytest.approx(1 / 35)     # the model's own
+        if not needles:
+            assert warned == []
+            continue
+        assert len(warned) == 1
+        msg = warned[0].getMessage()
+        assert all(n in msg for n in needles) and "alpha_pitch" not in msg
+        assert "trained with" in msg and "used" in msg
 
 
 def test_negative_numbers_in_any_notation_and_joint_limits(capsys):

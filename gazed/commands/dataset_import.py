@@ -30,7 +30,8 @@ def main(args: argparse.Namespace, config: Config) -> int:
     dur = f"{res.video_duration_s:.2f} s video" if res.video_duration_s else "no video track"
     print(f"source       {res.source.name} ({res.camera or 'unknown camera'}, {dur})")
     print(f"orientation  {s.method}: {s.detail}")
-    print(f"stream       {len(s.yaw_pitch_deg)} frames at 30 Hz = {len(s.yaw_pitch_deg) / 30:.2f} s; "
+    n = len(s.yaw_pitch_deg)
+    print(f"stream       {n} frames at 30 Hz ({(n - 1) / 30:.2f} s from the first to the last); "
           f"yaw {s.yaw_pitch_deg[:, 0].min():+.1f}..{s.yaw_pitch_deg[:, 0].max():+.1f} deg, "
           f"pitch {s.yaw_pitch_deg[:, 1].min():+.1f}..{s.yaw_pitch_deg[:, 1].max():+.1f} deg "
           "(HeadYaw + = left, HeadPitch + = down)")
@@ -41,14 +42,17 @@ def main(args: argparse.Namespace, config: Config) -> int:
         print(f"trajectories {len(lengths)} cut by the paper's rule, {min(lengths)}..{max(lengths)} frames "
               f"(mean {np.mean(lengths):.1f})")
     else:
-        w, thr = paper.END_WINDOW_FRAMES, paper.END_THRESHOLD_DEG
-        print(f"trajectories 0: no complete movement (the paper's end rule needs {w} frames in a row "
-              f"below {thr} deg/frame; the quietest {w}-frame window here peaks at "
-              f"{res.quietest_window_deg:.3f} deg/frame)")
+        print("trajectories 0: no complete movement (why: the warning on stderr)")
     if res.too_long:
         print(f"left out     {len(res.too_long)} movement(s) longer than {paper.TRAJ_LEN} frames "
               "(stream frames): "
               + ", ".join(f"{a}-{b}" for a, b in res.too_long))
     out = save(res, args.out)
     print(f"wrote        {out}")
+    if not lengths:
+        print(f"gazed: warning: no trajectory could be cut from {res.source.name}: "
+              f"{res.why_no_trajectory()}; {out.name} is written with the whole stream but no trajectory. "
+              f"Record again holding still for about {paper.END_WINDOW_FRAMES / paper.MOTION_FPS:.1f} s "
+              f"after each movement, each movement under {paper.TRAJ_LEN / paper.MOTION_FPS:.0f} s",
+              file=sys.stderr)
     return 0

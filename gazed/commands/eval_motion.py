@@ -1,7 +1,23 @@
 """`gazed eval motion --out DIR [--model DIR ...] [--data NAME.npz ...]`: the paper's
 motion-model analysis (figures 4a-c, reconstructions, human-likeness) as PNGs
-plus `DIR/metrics.json`. Several `--model`s are compared on the same figures
-(one subfolder each); `--data` chooses the human reference data."""
+plus `DIR/metrics.json`.
+
+Which model meets which human data:
+
+- no `--data`: each `--model` (default: models/<[motion] model>) against the
+  shipped human data;
+- one `--data` and one or more `--model`s: every model against that data;
+- `--data` (repeatable) without `--model`, or with as many `--model`s as
+  `--data`s: one model per dataset, each evaluated against its own dataset:
+  the `--model` at the same position; else a model folder under the models
+  dir (or DIR/models) whose training.json names exactly that dataset (same
+  sha256, and nothing else); else one trained now with the config's [train]
+  settings into DIR/models/<dataset stem>/. stderr says which and why.
+
+With several models, each has its figures in a subfolder, and
+`compare_models.png` (main sequence, duration, synchrony, smoothness, velocity
+profile, raw grid error) and `compare_prior_samples.png` overlay them all.
+"""
 
 from __future__ import annotations
 
@@ -13,12 +29,22 @@ from gazed.config import Config
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", required=True, help="folder for the PNGs and metrics.json")
     parser.add_argument("--model", metavar="DIR", action="append",
-                        help="model folder(s) (default: models/<[motion] model>); repeatable")
+                        help="model folder(s) (default: models/<[motion] model>); repeatable; with as many "
+                             "--data as --model, paired by position")
     parser.add_argument("--data", metavar="NAME.npz", action="append",
-                        help="human reference dataset(s) (default: the shipped human data); repeatable")
+                        help="dataset(s) to compare models trained on (default: the shipped human data); "
+                             "repeatable: each is evaluated with its own model (the --model at the same "
+                             "position, else one trained on exactly it under the models dir, else one "
+                             "trained now into DIR/models/<name>)")
     parser.add_argument("--prior-samples", type=int, default=200, metavar="N", help="prior samples (fig. 4a)")
     parser.add_argument("--grid", type=int, default=21, metavar="N", help="N x N target grid (fig. 4b)")
     parser.add_argument("--no-figures", action="store_true", help="numbers only")
+
+
+def _note(msg: str) -> None:
+    import sys
+
+    print(f"gazed: {msg}", file=sys.stderr)
 
 
 def main(args: argparse.Namespace, config: Config) -> int:
@@ -27,38 +53,149 @@ def main(args: argparse.Namespace, config: Config) -> int:
     from pathlib import Path
 
     from gazed.errors import GazedError
-    from gazed.motion import data
-    from gazed.motion.evaluate import run_eval
-    from gazed.motion.generator import MotionGenerator
-    from gazed.paths import REPO_ROOT, models_dir, output_dir
+    from gazed.motion.evaluate import run_cases
+    from gazed.paths import output_dir
 
     if args.prior_samples < 1 or args.grid < 5:
         raise GazedError("--prior-samples must be >= 1 and --grid >= 5")
-    output_dir(args.out)
-    human, sources, fps = [], [], None
-    for name in args.data or [None]:
-        p = data.resolve_dataset(name)
-        t, f = data.load_dataset_with_fps(p)
-        if fps is not None and f != fps:
-            raise GazedError(f"{p}: fps {f} differs from the other datasets' {fps}")
-        fps = f
-        human.extend(t)
-        sources.append(str(p))
-    if len(data.movements(human, config.train.min_frames)) < 2:
-        raise GazedError("the human data has fewer than 2 movements")
-    gens = []
-    for m in args.model or [None]:
-        path = Path(m) if m else models_dir(config.paths.models_dir) / config.motion.model
-        try:
-            label = str(path.resolve().relative_to(REPO_ROOT))
-        except ValueError:
-            label = str(path)
-        gens.append((label, MotionGenerator.load(path, config.motion)))
-    print(f"evaluating {len(gens)} model(s) against {len(human)} human trajectories ...", file=sys.stderr)
-    doc = run_eval(args.out, gens, human, fps, min_frames=config.train.min_frames,
-                   n_prior=args.prior_samples, grid_n=args.grid, figures=not args.no_figures,
-                   human_sources=sources)
+    out = output_dir(args.out)
+    models, datas = args.model or [], args.data or []
+    if len(datas) >= 2 and models and len(models) != len(datas):
+        raise GazedError(f"{len(models)} --model for {len(datas)} --data: give one --model per --data "
+                         "(paired by position), or none to use the model trained on each dataset "
+                         "(found under the models dir, else trained now)")
+    if datas and (not models or len(models) == len(datas)):
+        cases = _per_dataset(out, datas, models, config)
+        print(f"evaluating {len(cases)} model(s), each against its own dataset ...", file=sys.stderr)
+    else:
+        cases = _shared(datas[0] if datas else None, models, config)
+        print(f"evaluating {len(cases)} model(s) against {len(cases[0].human)} human trajectories ...",
+              file=sys.stderr)
+    doc = run_cases(out, cases, min_frames=config.train.min_frames, n_prior=args.prior_samples,
+                    grid_n=args.grid, figures=not args.no_figures)
     keys = ("raw_endpoint_rmse_deg", "raw_endpoint_max_deg", "endpoint_rmse_deg", "endpoint_max_deg")
+    per_model = {label: {"data": [d["path"] for d in m["data"]], "model_choice": m["model_choice"],
+                         **{k: m[k] for k in keys}} for label, m in doc["models"].items()}
     print(json.dumps({k: doc[k] for k in keys} | {"metrics": str(Path(args.out) / "metrics.json"),
-                                                   "figures": doc["figures"]}, indent=2))
+                                                   "models": per_model, "figures": doc["figures"]}, indent=2))
     return 0
+
+
+def _dataset(name, min_frames: int) -> dict:
+    """Read one dataset: path, trajectories, fps, sha256 and its metrics.json entry."""
+    from gazed import paper
+    from gazed.commands.train_motion import shown_path
+    from gazed.errors import GazedError
+    from gazed.motion import data
+
+    p = data.resolve_dataset(name)
+    t, f = data.load_dataset_with_fps(p)
+    too_long = [i for i, x in enumerate(t) if len(x) > paper.TRAJ_LEN]
+    if too_long:
+        raise GazedError(f"{p}: trajectory {too_long[0]} is longer than {paper.TRAJ_LEN} frames")
+    if len(data.movements(t, min_frames)) < 2:
+        raise GazedError(f"{p}: fewer than 2 movements of >= {min_frames} frames to evaluate against")
+    sha = data.sha256(p)
+    return {"path": p, "trajs": t, "fps": f, "sha": sha,
+            "entry": {"path": shown_path(p), "sha256": sha, "trajectories": len(t)}}
+
+
+def _shared(name, models: list[str], config: Config) -> list:
+    """Today's comparison: every model (default: the configured one) against one human dataset."""
+    from pathlib import Path
+
+    from gazed.commands.train_motion import shown_path
+    from gazed.motion.evaluate import EvalCase
+    from gazed.motion.generator import MotionGenerator
+    from gazed.paths import models_dir
+
+    ds = _dataset(name, config.train.min_frames)
+    cases = []
+    for i, m in enumerate(models or [None]):
+        path = Path(m) if m else models_dir(config.paths.models_dir) / config.motion.model
+        choice = {"how": "given", "flag": f"--model #{i + 1}"} if m else {"how": "default",
+                                                                          "flag": "[motion] model"}
+        cases.append(EvalCase(shown_path(path), MotionGenerator.load(path, config.motion), ds["trajs"],
+                              ds["fps"], [ds["entry"]], choice))
+    return cases
+
+
+def _per_dataset(out, datas: list[str], models: list[str], config: Config) -> list:
+    """One model per dataset, each evaluated against its own dataset (see the module doc).
+    Everything is read and checked before any training starts."""
+    from pathlib import Path
+
+    from gazed.commands import train_motion as tm
+    from gazed.motion.evaluate import EvalCase
+    from gazed.motion.generator import MotionGenerator, models_trained_on
+    from gazed.paths import models_dir
+
+    sets = [_dataset(name, config.train.min_frames) for name in datas]
+    mdir = models_dir(config.paths.models_dir)
+    roots = [mdir, out / "models"]
+    default = (mdir / config.motion.model).resolve()
+    plan: list[dict] = []
+    for i, s in enumerate(sets):
+        if models:
+            plan.append({"how": "given", "folder": Path(models[i]), "flag": f"--model #{i + 1}"})
+            continue
+        found = models_trained_on(s["sha"], roots)
+        found.sort(key=lambda p: p.resolve() != default)       # the configured model first, if it is one
+        plan.append({"how": "found", "folder": found[0]} if found else {"how": "trained"})
+
+    gens: dict[int, MotionGenerator] = {}
+    for i, pl in enumerate(plan):
+        if pl["how"] != "trained":
+            gens[i] = MotionGenerator.load(pl["folder"], config.motion)
+
+    # train one model per distinct dataset that has none, into DIR/models/<stem>
+    todo: dict[str, dict] = {}
+    taken: set[str] = set()
+    for i, pl in enumerate(plan):
+        if pl["how"] != "trained":
+            continue
+        s = sets[i]
+        if s["sha"] not in todo:
+            stem, k = s["path"].stem, 2
+            while stem in taken:
+                stem, k = f"{s['path'].stem}_{k}", k + 1
+            taken.add(stem)
+            todo[s["sha"]] = {"index": i, "folder": out / "models" / stem}
+        pl["folder"] = todo[s["sha"]]["folder"]
+    if todo:
+        tm.require_torch()
+        for job in todo.values():
+            s = sets[job["index"]]
+            job["data"] = tm.load_training_data([s["path"]], config.train, config.motion.fps)
+
+    cfg = config.train
+    for i, (s, pl) in enumerate(zip(sets, plan)):
+        name = s["path"].name
+        if pl["how"] == "given":
+            _note(f"{name}: model {tm.shown_path(pl['folder'])} (given: {pl['flag']})")
+        elif pl["how"] == "found":
+            _note(f"{name}: model {tm.shown_path(pl['folder'])} (found {tm.shown_path(pl['folder'])}: "
+                  f"its training.json names exactly this dataset, sha256 {s['sha'][:12]})")
+        else:
+            job = todo[s["sha"]]
+            if job["index"] == i:
+                _note(f"{name}: training a model into {pl['folder']} (no model under {mdir} or "
+                      f"{out / 'models'} was trained on exactly this dataset; [train] vae_epochs = "
+                      f"{cfg.vae_epochs}, mlp_epochs = {cfg.mlp_epochs}, seed = {cfg.seed})")
+                trajs, files, fps = job["data"]
+                tm.train_and_save(trajs, files, fps, cfg, config, pl["folder"], desc=f"train {s['path'].stem}")
+            else:
+                _note(f"{name}: model {pl['folder']} (trained above on the same dataset)")
+            gens[i] = MotionGenerator.load(pl["folder"], config.motion)
+
+    cases = []
+    for i, (s, pl) in enumerate(zip(sets, plan)):
+        choice = {"how": pl["how"], "folder": tm.shown_path(pl["folder"])}
+        if "flag" in pl:
+            choice["flag"] = pl["flag"]
+        if pl["how"] == "trained":
+            choice["train"] = {"vae_epochs": cfg.vae_epochs, "mlp_epochs": cfg.mlp_epochs, "seed": cfg.seed}
+        stem = s["path"].stem
+        cases.append(EvalCase(tm.shown_path(pl["folder"]), gens[i], s["trajs"], s["fps"], [s["entry"]], choice,
+                              folder=stem if stem != "models" else "data_models"))
+    return cases

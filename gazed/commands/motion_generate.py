@@ -60,6 +60,8 @@ def read_targets(path: str) -> list[tuple[float, float]]:
         raise GazedError(f"{path}: not valid JSON (line {err.lineno}: {err.msg})") from None
     if not isinstance(doc, list):
         raise GazedError(f"{path}: expected a JSON list of [yaw, pitch] pairs")
+    if not doc:
+        raise GazedError(f"{path}: no targets (an empty list)")
     out = []
     for i, item in enumerate(doc):
         if not isinstance(item, list) or len(item) != 2 or not all(

@@ -32,13 +32,11 @@ def main(args: argparse.Namespace, config: Config) -> int:
 
     from gazed.errors import GazedError
     from gazed.evaluation import report
-    from gazed.paths import output_dir
 
     tol = report.POINT_TOL_DEG if args.tol_deg is None else args.tol_deg
     reaction = report.REACTION_S if args.reaction_s is None else args.reaction_s
     if not tol > 0 or reaction < 0:
         raise GazedError("--tol-deg must be > 0 and --reaction-s >= 0")
-    output_dir(args.out)
     try:
         summary = report.run(args.record, args.out, truth=args.truth, skip_bad=args.skip_bad,
                              hfov_deg=config.camera.hfov_deg, size=(config.camera.width, config.camera.height),

@@ -4,13 +4,19 @@ Writes `motion.npz` (plain arrays, read without torch) and `training.json`
 (what it was trained on: data files with sha256, counts, hyper-parameters,
 final losses, seed, and the raw end-point error on the 21 x 21 grid) to
 `--out`, by default `models/<[motion] model>`.
+
+The steps are functions so that `gazed eval motion --data` can train a model
+for a dataset that has none: `load_training_data` (checks, no torch),
+`require_torch`, `train_and_save` (the training with its progress bar).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
-from gazed.config import Config
+from gazed.config import Config, TrainConfig
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -23,34 +29,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mlp-epochs", type=int, metavar="N", help="override [train] mlp_epochs")
 
 
-def main(args: argparse.Namespace, config: Config) -> int:
-    import json
-    import platform
-    import sys
-    import time
+def shown_path(path: str | os.PathLike) -> str:
+    """A data or model path as recorded and printed: relative to the repo when inside it."""
+    from gazed.paths import REPO_ROOT
 
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(p)
+
+
+def load_training_data(sources: list[str | os.PathLike | None], cfg: TrainConfig, motion_fps: float
+                       ) -> tuple[list, list[dict], float]:
+    """Read and check the datasets to train on (no torch needed): all
+    trajectories, the `data` entries of training.json (path, sha256, counts)
+    and the frame rate. Raises `GazedError` for anything training cannot take."""
     from gazed.errors import GazedError
     from gazed.motion import data
-    from gazed.paths import REPO_ROOT, models_dir, output_dir
 
-    try:
-        import torch  # noqa: F401
-    except ImportError:
-        raise GazedError("training needs torch: install the 'train' extra (scripts/setup does)") from None
-    from tqdm import tqdm
-
-    from gazed.motion.evaluate import grid_errors
-    from gazed.motion.generator import MotionGenerator, save_model
-    from gazed.motion.train import train_motion
-
-    overrides = {k: v for k, v in (("seed", args.seed), ("vae_epochs", args.vae_epochs),
-                                   ("mlp_epochs", args.mlp_epochs)) if v is not None}
-    for k, v in overrides.items():
-        if k != "seed" and v < 1:
-            raise GazedError(f"--{k.replace('_', '-')} must be at least 1")
-    cfg = config.train.model_copy(update=overrides)
-
-    sources = args.data or [None]
     trajs, files = [], []
     fps = None
     for name in sources:
@@ -63,20 +60,44 @@ def main(args: argparse.Namespace, config: Config) -> int:
         if too_long:
             raise GazedError(f"{path}: trajectory {too_long[0]} is longer than 60 frames")
         moves = data.movements(t, cfg.min_frames)
-        try:
-            shown = str(path.resolve().relative_to(REPO_ROOT))
-        except ValueError:
-            shown = str(path)
-        files.append({"path": shown, "sha256": data.sha256(path), "trajectories": len(t),
+        files.append({"path": shown_path(path), "sha256": data.sha256(path), "trajectories": len(t),
                       "movements": len(moves)})
         trajs.extend(t)
-    if fps != config.motion.fps:
-        raise GazedError(f"datasets are at {fps} fps but [motion] fps is {config.motion.fps}")
+    if fps != motion_fps:
+        raise GazedError(f"datasets are at {fps} fps but [motion] fps is {motion_fps}")
     if len(data.movements(trajs, cfg.min_frames)) < 2:
-        raise GazedError(f"need at least 2 movements of >= {cfg.min_frames} frames in the data")
+        where = ", ".join(f["path"] for f in files)
+        raise GazedError(f"{where}: need at least 2 movements of >= {cfg.min_frames} frames to train on")
+    return trajs, files, fps
 
-    out = output_dir(args.out if args.out else models_dir(config.paths.models_dir) / config.motion.model)
-    bar = tqdm(total=cfg.vae_epochs + cfg.mlp_epochs, desc="train motion", unit="epoch",
+
+def require_torch():
+    """The torch module, or a one-line `GazedError` saying how to get it."""
+    from gazed.errors import GazedError
+
+    try:
+        import torch
+    except ImportError:
+        raise GazedError("training needs torch: install the 'train' extra (scripts/setup does)") from None
+    return torch
+
+
+def train_and_save(trajs: list, files: list[dict], fps: float, cfg: TrainConfig, config: Config,
+                   out: str | os.PathLike, desc: str = "train motion") -> dict:
+    """Train the VAE and the fixation MLP (with a progress bar on stderr) and
+    write `motion.npz` + `training.json` to `out`. Returns the training.json dict."""
+    import platform
+    import sys
+    import time
+
+    torch = require_torch()
+    from tqdm import tqdm
+
+    from gazed.motion.evaluate import grid_errors
+    from gazed.motion.generator import MotionGenerator, save_model
+    from gazed.motion.train import train_motion
+
+    bar = tqdm(total=cfg.vae_epochs + cfg.mlp_epochs, desc=desc, unit="epoch",
                file=sys.stderr, dynamic_ncols=True)
 
     def progress(stage: str, epoch: int, parts: dict) -> None:
@@ -86,9 +107,11 @@ def main(args: argparse.Namespace, config: Config) -> int:
             bar.set_postfix_str(f"{stage} {key}={parts[key]:.4f}")
 
     t0 = time.monotonic()
-    result = train_motion(trajs, cfg, alpha=(config.motion.alpha_yaw, config.motion.alpha_pitch),
-                          fps=fps, progress=progress)
-    bar.close()
+    try:
+        result = train_motion(trajs, cfg, alpha=(config.motion.alpha_yaw, config.motion.alpha_pitch),
+                              fps=fps, progress=progress)
+    finally:
+        bar.close()
     elapsed = time.monotonic() - t0
 
     gen = MotionGenerator(result.arrays, endpoint_correction=False)
@@ -109,6 +132,26 @@ def main(args: argparse.Namespace, config: Config) -> int:
         "python": platform.python_version(),
     }
     save_model(out, result.arrays, info)
+    return info
+
+
+def main(args: argparse.Namespace, config: Config) -> int:
+    import json
+
+    from gazed.errors import GazedError
+    from gazed.paths import models_dir, output_dir
+
+    require_torch()
+    overrides = {k: v for k, v in (("seed", args.seed), ("vae_epochs", args.vae_epochs),
+                                   ("mlp_epochs", args.mlp_epochs)) if v is not None}
+    for k, v in overrides.items():
+        if k != "seed" and v < 1:
+            raise GazedError(f"--{k.replace('_', '-')} must be at least 1")
+    cfg = config.train.model_copy(update=overrides)
+
+    trajs, files, fps = load_training_data(args.data or [None], cfg, config.motion.fps)
+    out = output_dir(args.out if args.out else models_dir(config.paths.models_dir) / config.motion.model)
+    info = train_and_save(trajs, files, fps, cfg, config, out)
     print(json.dumps({"out": str(out), "movements": info["n_movements"],
                       "raw_grid_endpoint_rmse_deg": info["raw_grid_endpoint_rmse_deg"],
                       "raw_grid_endpoint_max_deg": info["raw_grid_endpoint_max_deg"],

@@ -12,7 +12,10 @@ culture of gaze or robot):
 2. `gazed dataset import GX010001.MP4 --out mine.npz`
 3. `gazed dataset show mine.npz --out figs/` (counts, lengths, coverage, flags)
 4. `gazed train motion --data mine.npz [--data more.npz] --out models/mine`
-5. `gazed eval motion --model models/motion --model models/mine --out cmp/`
+5. `gazed eval motion --data mine.npz --data trajectories.npz --out cmp/`: each
+   dataset with the model trained on it (found under models/ by the sha256 in
+   its training.json, else trained now into cmp/models/<name>), each model
+   against its own data, all on the same figures (cmp/compare_models.png).
 
 Modules: `gpmf` reads the telemetry with GoPro's parser, `mp4` the boxes
 around it, `orientation` turns camera orientation into head (yaw, pitch) in

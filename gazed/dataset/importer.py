@@ -65,6 +65,22 @@ class ImportResult:
             return float("inf")
         return float(np.lib.stride_tricks.sliding_window_view(d, w).max(axis=1).min())
 
+    def why_no_trajectory(self) -> str:
+        """Why the cut found no trajectory (meaningful when it found none)."""
+        w, thr = paper.END_WINDOW_FRAMES, paper.END_THRESHOLD_DEG
+        if self.too_long:
+            return (f"{len(self.too_long)} movement(s) were found but each lasted longer than "
+                    f"{paper.TRAJ_LEN} frames ({paper.TRAJ_LEN / paper.MOTION_FPS:.0f} s) before the head settled")
+        if self.quietest_window_deg >= thr:
+            return (f"the head moves but never settles: the paper's end rule needs {w} frames "
+                    f"({w / paper.MOTION_FPS:.2f} s) in a row below {thr} deg/frame, and the quietest "
+                    f"{w}-frame window here peaks at {self.quietest_window_deg:.3f} deg/frame")
+        if len(self.markers_s):
+            return ("no movement within a trial (from a HiLight tag to the next, or to the end) settled "
+                    "before the trial ended; the stream before the first tag is not a trial")
+        return (f"no movement was followed by {w} quiet frames ({w / paper.MOTION_FPS:.2f} s below "
+                f"{thr} deg/frame) before the recording ended")
+
     @property
     def peak_step_deg(self) -> float:
         d = np.diff(self.stream.yaw_pitch_deg, axis=0)
@@ -179,8 +195,10 @@ def check_output(out: str | os.PathLike) -> Path:
 
 def save(res: ImportResult, out: str | os.PathLike) -> Path:
     """Write the dataset file: the shipped layout (`deltas_deg`, `offsets`,
-    `fps`, `convention` = "robot") plus `stream_deg`, `markers_s`, `spans`
-    and the provenance strings `source`, `orientation`, `camera`."""
+    `fps`, `convention` = "robot") plus `stream_deg`, `markers_s`, `spans`,
+    `dropped_spans` ((K, 2) int64 stream frames [start, end] of the movements
+    left out for being longer than 60 frames) and the provenance strings
+    `source`, `orientation`, `camera`."""
     from gazed.motion.data import save_dataset
 
     p = check_output(out)
@@ -189,6 +207,7 @@ def save(res: ImportResult, out: str | os.PathLike) -> Path:
         stream_deg=res.stream.yaw_pitch_deg.astype(np.float64),
         markers_s=res.markers_s.astype(np.float64),
         spans=res.spans,
+        dropped_spans=np.array(res.too_long, dtype=np.int64).reshape(-1, 2),
         source=np.str_(res.source.name),
         orientation=np.str_(f"{res.stream.method}: {res.stream.detail}"),
         camera=np.str_(res.camera or "unknown"),

@@ -10,7 +10,15 @@ Degenerate cuts are flagged, not removed:
 - `no_movement`: the head never leaves a `NO_MOVEMENT_DEG` circle around the
   start pose (a cut of noise);
 - `at_cap`: 60 frames or more, the padded length: the movement may have gone
-  on past the 2 s the model can hold.
+  on past the 2 s the model can hold;
+- `starts_in_motion`: the first delta is already above the paper's start
+  threshold (0.1 deg/frame): the cut began mid-movement (e.g. at a HiLight
+  tag), so the start of the movement is missing. The paper's own cut starts
+  4 frames before the threshold is crossed. (The shipped data, cut by its
+  authors differently, starts every trajectory in motion: see its README.)
+- `dropped_too_long`: not trajectories but spans of the stream (`dropped_spans`,
+  written by `gazed dataset import`): movements left out for lasting longer
+  than 60 frames.
 """
 
 from __future__ import annotations
@@ -31,8 +39,10 @@ def _positions(t: np.ndarray) -> np.ndarray:
 
 def flags(trajs: list[np.ndarray], min_frames: int) -> dict[str, list[int]]:
     """Indices of the degenerate trajectories, by kind."""
-    out: dict[str, list[int]] = {"too_short": [], "no_movement": [], "at_cap": []}
+    out: dict[str, list[int]] = {"too_short": [], "no_movement": [], "at_cap": [], "starts_in_motion": []}
     for i, t in enumerate(trajs):
+        if len(t) and np.linalg.norm(t[0]) > paper.START_THRESHOLD_DEG:
+            out["starts_in_motion"].append(i)
         if len(t) < min_frames:
             out["too_short"].append(i)
         if len(t) == 0 or np.linalg.norm(_positions(t), axis=1).max() < NO_MOVEMENT_DEG:
@@ -67,8 +77,10 @@ def coverage(ends: np.ndarray, alpha_yaw: float = paper.ALPHA_YAW,
 
 def summarize(trajs: list[np.ndarray], fps: float, min_frames: int, *,
               stream: np.ndarray | None = None, spans: np.ndarray | None = None,
-              extra: dict | None = None) -> dict:
-    """Counts, lengths, end-point range and coverage, flagged cuts (JSON-ready)."""
+              dropped_spans: np.ndarray | None = None, extra: dict | None = None) -> dict:
+    """Counts, lengths, end-point range and coverage, flagged cuts (JSON-ready).
+    `dropped_spans` (K, 2): stream frames of the movements the import left out
+    as longer than 60 frames, reported as the flag `dropped_too_long`."""
     lengths = np.array([len(t) for t in trajs], dtype=int)
     ends = np.array([t.sum(axis=0) for t in trajs]).reshape(-1, 2)
     fl = flags(trajs, min_frames)
@@ -91,10 +103,14 @@ def summarize(trajs: list[np.ndarray], fps: float, min_frames: int, *,
         "coverage": coverage(ends),
         "flags": {k: {"count": len(v), "indices": v} for k, v in fl.items()},
     }
+    if dropped_spans is not None:
+        ds = np.asarray(dropped_spans, dtype=np.int64).reshape(-1, 2).tolist()
+        out["flags"]["dropped_too_long"] = {"count": len(ds), "indices": [], "spans": ds,
+                                            "frames": [b - a for a, b in ds]}
     if stream is not None:
         s = np.asarray(stream)
         step = np.linalg.norm(np.diff(s, axis=0), axis=1) if len(s) > 1 else np.zeros(0)
-        out["stream"] = {"frames": int(len(s)), "seconds": float(len(s) / fps),
+        out["stream"] = {"frames": int(len(s)), "seconds": float(max(len(s) - 1, 0) / fps),   # first to last
                          "yaw_range": [float(s[:, 0].min()), float(s[:, 0].max())] if len(s) else None,
                          "pitch_range": [float(s[:, 1].min()), float(s[:, 1].max())] if len(s) else None,
                          "peak_step_deg": float(step.max()) if len(step) else 0.0,
@@ -106,9 +122,16 @@ def summarize(trajs: list[np.ndarray], fps: float, min_frames: int, *,
     return out
 
 
+def _empty(ax, text: str) -> None:
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=13, color="0.4")
+
+
 def plot(trajs: list[np.ndarray], summary: dict, out_png: Path, title: str,
          stream: np.ndarray | None = None, spans: np.ndarray | None = None,
-         markers_s: np.ndarray | None = None, fps: float = paper.MOTION_FPS) -> Path:
+         markers_s: np.ndarray | None = None, fps: float = paper.MOTION_FPS,
+         dropped_spans: np.ndarray | None = None) -> Path:
     """The figure: trajectories relative to start (paper fig. 3), lengths, end
     points over the normalised range; with a stream, a fourth panel of it."""
     import matplotlib
@@ -130,22 +153,28 @@ def plot(trajs: list[np.ndarray], summary: dict, out_png: Path, title: str,
             ax.plot(p[:, 0], p[:, 1], color="tab:orange", lw=0.8, ls=":")
         else:
             ax.plot(p[:, 0], p[:, 1], color=cmap(i / max(len(trajs) - 1, 1)), lw=0.8, alpha=0.8)
-    ax.plot([0], [0], "k+", ms=10)
-    # Left on the left and up at the top, like the paper's figure (robot signs: + = left, + = down).
-    ax.invert_xaxis()
-    ax.invert_yaxis()
-    ax.set_xlabel("HeadYaw (deg, + = left)")
-    ax.set_ylabel("HeadPitch (deg, + = down)")
     ax.set_title(f"{summary['count']} trajectories relative to start\n"
-                 "red dashed: too short / no movement; orange dotted: at the 60-frame cap", fontsize=10)
-    if not trajs:
-        ax.text(0.5, 0.5, "no trajectories", transform=ax.transAxes, ha="center", va="center")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
+                 "red dashed: too short / no movement\norange dotted: at the 60-frame cap", fontsize=10)
+    if trajs:
+        ax.plot([0], [0], "k+", ms=10)
+        # Left on the left and up at the top, like the paper's figure (robot signs: + = left, + = down).
+        ax.invert_xaxis()
+        ax.invert_yaxis()
+        ax.set_xlabel("HeadYaw (deg, + = left)")
+        ax.set_ylabel("HeadPitch (deg, + = down)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    else:                                       # no empty +-0.04 deg axes: say it
+        _empty(ax, "no trajectories")
 
     ax = axes[1]
     lengths = [len(t) for t in trajs]
     ax.hist(lengths, bins=np.arange(0, paper.TRAJ_LEN + 6, 5), color="tab:blue")
+    if not trajs:
+        ax.set_ylim(0, 1)
+        ax.set_yticks([])
+        ax.text(0.5, 0.5, "no trajectories", transform=ax.transAxes, ha="center", va="center",
+                fontsize=13, color="0.4")
     ax.axvline(summary["min_frames"], color="red", ls="--", label=f"min_frames = {summary['min_frames']}")
     ax.axvline(paper.TRAJ_LEN, color="k", ls=":", label=f"padded length {paper.TRAJ_LEN}")
     ax.set_xlabel("length (frames at 30 Hz)")
@@ -178,11 +207,14 @@ def plot(trajs: list[np.ndarray], summary: dict, out_png: Path, title: str,
         ax.plot(t, stream[:, 1], label="pitch (+ = down)")
         for a, b in (spans if spans is not None else []):
             ax.axvspan(a / fps, b / fps, color="tab:green", alpha=0.2)
+        for a, b in (dropped_spans if dropped_spans is not None else []):
+            ax.axvspan(a / fps, b / fps, color="tab:red", alpha=0.15, hatch="//")
         for m in (markers_s if markers_s is not None else []):
             ax.axvline(m, color="tab:red", lw=0.8)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("deg")
-        ax.set_title("stream (green: cuts, red: HiLight tags)")
+        ax.set_title("stream\ngreen: cuts, hatched red: left out (> 60 frames), red lines: HiLight tags",
+                     fontsize=10)
         ax.legend()
         ax.grid(alpha=0.3)
     fig.suptitle(title)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -152,6 +153,7 @@ def fig_prior(path: Path, human: list[np.ndarray], prior: np.ndarray) -> None:
     allp = np.concatenate([data.positions(d) for d in list(human) + list(prior)])
     lo, hi = allp.min(axis=0) - 3, allp.max(axis=0) + 3
     for ax in axs:
+        ax.set_aspect("equal", adjustable="box")    # fixed limits: the box adjusts, not the limits
         ax.set_xlim(hi[0], lo[0])       # inverted: + yaw (left) on the left
         ax.set_ylim(hi[1], lo[1])       # inverted: + pitch (down) at the bottom
     fig.suptitle("Fig. 4a: prior samples beside the human trajectories (colour = direction of the end point)")
@@ -245,6 +247,16 @@ def fig_reconstructions(path_pos: Path, path_vel: Path, x: np.ndarray, rec: np.n
     plt.close(fig)
 
 
+def _step_hist(ax, values: np.ndarray, bins: np.ndarray, col: str, ls: str, label: str) -> None:
+    """A density step histogram; values outside the bins (or none at all) give
+    an empty line in the legend rather than a division by zero."""
+    inside = values[(values >= bins[0]) & (values <= bins[-1])]
+    if len(inside):
+        ax.hist(inside, bins=bins, histtype="step", density=True, color=col, lw=1.5, ls=ls, label=label)
+    else:
+        ax.plot([], [], color=col, ls=ls, label=f"{label}, none in range")
+
+
 def fig_human_likeness(path: Path, sets: dict[str, dict], profiles: dict[str, np.ndarray]) -> None:
     """sets: label -> feature table; first one is the human reference."""
     plt = _plt()
@@ -256,13 +268,13 @@ def fig_human_likeness(path: Path, sets: dict[str, dict], profiles: dict[str, np
         a.scatter(tab["amplitude_deg"], tab["peak_speed_dps"], s=ms, color=col, alpha=0.6, label=label)
         b.scatter(tab["amplitude_deg"], tab["duration_s"], s=ms, color=col, alpha=0.6, label=label)
         asy = tab["end_asynchrony_s"][np.isfinite(tab["end_asynchrony_s"])]
-        c.hist(asy, bins=np.linspace(-1, 1, 41), histtype="step", density=True, color=col, lw=1.5,
-               label=f"{label} (median {np.median(asy) if len(asy) else np.nan:+.2f} s)")
+        _step_hist(c, asy, np.linspace(-1, 1, 41), col, "-",
+                   f"{label} (median {np.median(asy) if len(asy) else np.nan:+.2f} s)")
         sp = tab["sparc"][np.isfinite(tab["sparc"])]
-        d.hist(sp, bins=np.linspace(-2.2, -1.2, 41), histtype="step", density=True, color=col, lw=1.5,
-               label=f"{label} (median {np.median(sp) if len(sp) else np.nan:.2f})")
+        _step_hist(d, sp, np.linspace(-2.2, -1.2, 41), col, "-",
+                   f"{label} (median {np.median(sp) if len(sp) else np.nan:.2f})")
         tp = tab["time_to_peak"][np.isfinite(tab["time_to_peak"])]
-        e.hist(tp, bins=np.linspace(0, 1, 21), histtype="step", density=True, color=col, lw=1.5, label=label)
+        _step_hist(e, tp, np.linspace(0, 1, 21), col, "-", label)
     for (label, prof), col in zip(profiles.items(), colors):
         m = np.nanmedian(prof, axis=0)
         lo, hi = np.nanpercentile(prof, 25, axis=0), np.nanpercentile(prof, 75, axis=0)
@@ -286,39 +298,141 @@ def fig_human_likeness(path: Path, sets: dict[str, dict], profiles: dict[str, np
     plt.close(fig)
 
 
-def fig_compare(path: Path, results: dict[str, dict], fps: float) -> None:
-    """Several models on the same axes: main sequence, velocity profile, end-point errors."""
+COMPARE_COLORS = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive",
+                  "tab:cyan", "tab:pink", "tab:orange", "tab:gray"]
+
+
+def _short(label: str, n: int = 32) -> str:
+    return label if len(label) <= n else "..." + label[-(n - 3):]
+
+
+def _compare_groups(entries: list[dict]) -> dict:
+    """The distinct human datasets of the compared models, each with the colour
+    of its first model (black when all models share one)."""
+    groups: dict = {}
+    for i, en in enumerate(entries):
+        groups.setdefault(en["data_key"], {"label": en["data_label"], "g": en["res"]["_"], "fps": en["fps"],
+                                           "color": COMPARE_COLORS[i % len(COMPARE_COLORS)]})
+    if len(groups) == 1:
+        next(iter(groups.values()))["color"] = "k"
+    return groups
+
+
+def fig_compare(path: Path, entries: list[dict]) -> dict[str, list[str]]:
+    """Several models on the same axes: main sequence, duration vs amplitude,
+    end-time synchrony, smoothness, velocity profile (each model's trajectories
+    to the end points of its own human data, that data drawn too: hollow
+    markers and dashed lines, in the model's colour, or black when all models
+    share one dataset), and the raw grid end-point error.
+
+    `entries`: dicts with "label", "res" (an `evaluate_model` result), "fps",
+    "data_key" (equal for the same human data) and "data_label". Returns, per
+    panel, the labels drawn in it."""
     plt = _plt()
-    colors = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive"]
-    fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 5))
-    first = next(iter(results.values()))["_"]
-    a.scatter(first["human_tab"]["amplitude_deg"], first["human_tab"]["peak_speed_dps"], s=14, color="k",
-              alpha=0.6, label="human")
-    hp = _profiles(first["moves"], fps)
-    u = np.linspace(0, 1, hp.shape[1])
-    b.plot(u, np.nanmedian(hp, axis=0), color="k", lw=2.5, label="human")
-    names = list(results)
-    for (label, res), col in zip(results.items(), colors):
-        g = res["_"]
-        a.scatter(g["gen_tab"]["amplitude_deg"], g["gen_tab"]["peak_speed_dps"], s=9, color=col, alpha=0.6,
-                  label=label)
-        b.plot(u, np.nanmedian(_profiles(g["to_human"], fps), axis=0), color=col, lw=2, label=label)
-    x = np.arange(len(names))
-    c.bar(x - 0.2, [results[n]["raw_endpoint_rmse_deg"] for n in names], 0.4, label="raw RMSE")
-    c.bar(x + 0.2, [results[n]["raw_endpoint_max_deg"] for n in names], 0.4, label="raw max")
-    c.axhline(paper.PAPER_ENDPOINT_ERROR_DEG, color="k", ls="--", lw=1, label="paper (3.7 deg)")
-    c.set_xticks(x, [n if len(n) < 28 else "..." + n[-25:] for n in names], rotation=10)
-    a.set(title="main sequence (generated to the human end points)", xlabel="amplitude (deg)",
-          ylabel="peak speed (deg/s)")
-    b.set(title="median velocity profile, normalised", xlabel="fraction of the movement", ylabel="speed / peak")
-    c.set(title="raw end-point error on the grid", ylabel="deg")
-    for ax in (a, b, c):
+    fig, axs = plt.subplots(2, 3, figsize=(17, 10))
+    (a, b, c), (d, e, f) = axs
+    drawn: dict[str, list[str]] = {k: [] for k in ("main_sequence", "duration", "synchrony", "smoothness",
+                                                   "velocity_profile", "raw_grid_error")}
+    groups = _compare_groups(entries)
+
+    def draw(tab: dict, prof: np.ndarray, label: str, col: str, human: bool, name: str) -> None:
+        ls, lw = ("--", 2.2) if human else ("-", 1.8)
+        pts = dict(s=16, facecolors="none", edgecolors=col, linewidths=0.8) if human else dict(s=9, color=col)
+        a.scatter(tab["amplitude_deg"], tab["peak_speed_dps"], alpha=0.6, label=label, **pts)
+        b.scatter(tab["amplitude_deg"], tab["duration_s"], alpha=0.6, label=label, **pts)
+        asy = tab["end_asynchrony_s"][np.isfinite(tab["end_asynchrony_s"])]
+        _step_hist(c, asy, np.linspace(-1, 1, 41), col, ls,
+                   f"{label} (median {np.median(asy) if len(asy) else np.nan:+.2f} s)")
+        sp = tab["sparc"][np.isfinite(tab["sparc"])]
+        _step_hist(d, sp, np.linspace(-2.2, -1.2, 41), col, ls,
+                   f"{label} (median {np.median(sp) if len(sp) else np.nan:.2f})")
+        if len(prof):
+            u = np.linspace(0, 1, prof.shape[1])
+            e.plot(u, np.nanmedian(prof, axis=0), color=col, lw=lw, ls=ls, label=label)
+            e.fill_between(u, np.nanpercentile(prof, 25, axis=0), np.nanpercentile(prof, 75, axis=0),
+                           color=col, alpha=0.08)
+        for k in ("main_sequence", "duration", "synchrony", "smoothness", "velocity_profile"):
+            drawn[k].append(name)
+
+    for grp in groups.values():
+        g = grp["g"]
+        hl = f"human: {grp['label']}"
+        draw(g["human_tab"], _profiles(g["moves"], grp["fps"]), _short(hl), grp["color"], True, hl)
+    for i, en in enumerate(entries):
+        g = en["res"]["_"]
+        draw(g["gen_tab"], _profiles(g["to_human"], en["fps"]), _short(en["label"]),
+             COMPARE_COLORS[i % len(COMPARE_COLORS)], False, en["label"])
+
+    x = np.arange(len(entries))
+    cols = [COMPARE_COLORS[i % len(COMPARE_COLORS)] for i in range(len(entries))]
+    f.bar(x - 0.2, [en["res"]["raw_endpoint_rmse_deg"] for en in entries], 0.4, color=cols, label="raw RMSE")
+    f.bar(x + 0.2, [en["res"]["raw_endpoint_max_deg"] for en in entries], 0.4, color=cols, alpha=0.45,
+          hatch="//", label="raw max")
+    f.axhline(paper.PAPER_ENDPOINT_ERROR_DEG, color="k", ls="--", lw=1, label="paper (3.7 deg)")
+    f.set_xticks(x, [_short(en["label"], 24) for en in entries], rotation=10)
+    drawn["raw_grid_error"] = [en["label"] for en in entries]
+
+    a.set(title="main sequence: peak speed vs amplitude", xlabel="amplitude (deg)", ylabel="peak speed (deg/s)")
+    b.set(title="duration (speed > 10% of peak) vs amplitude", xlabel="amplitude (deg)", ylabel="duration (s)")
+    c.set(title="end-time asynchrony: pitch end - yaw end\n(both axes moving > 5 deg)",
+          xlabel="seconds (< 0: pitch finishes first)", ylabel="density")
+    d.set(title="smoothness: spectral arc length (closer to 0 = smoother)", xlabel="SPARC", ylabel="density")
+    e.set(title="velocity profile (median, 25-75 %), normalised", xlabel="fraction of the movement",
+          ylabel="speed / peak")
+    f.set(title="raw end-point error on the grid (no correction)", ylabel="deg")
+    for ax in axs.ravel():
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle("Models compared on the same human data")
+        ax.legend(fontsize=7)
+    how = (" on the same human data" if len(groups) == 1 else
+           ", each against its own data (hollow / dashed: the human data, filled / solid: the model)")
+    fig.suptitle(f"{len(entries)} models compared{how}; generated = trajectories to the human end points")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+    return drawn
+
+
+def fig_compare_prior(path: Path, entries: list[dict]) -> list[str]:
+    """Prior samples of every model side by side (fig. 4a for each), on the same
+    axes, beside the human data: one panel first when all share one dataset,
+    else a row of each model's own data above its samples. Returns the panel titles."""
+    plt = _plt()
+    groups = _compare_groups(entries)
+    n = len(entries)
+    if len(groups) == 1:
+        g = next(iter(groups.values()))
+        panels = [[(f"human: {g['label']} ({len(g['g']['moves'])} movements)", g["g"]["moves"])]
+                  + [(f"{_short(en['label'])}: {len(en['res']['_']['prior'])} prior samples",
+                      en["res"]["_"]["prior"]) for en in entries]]
+    else:
+        panels = [[(f"human: {en['data_label']} ({len(en['res']['_']['moves'])} movements)",
+                    en["res"]["_"]["moves"]) for en in entries],
+                  [(f"{_short(en['label'])}: {len(en['res']['_']['prior'])} prior samples",
+                    en["res"]["_"]["prior"]) for en in entries]]
+    rows, cols = len(panels), max(len(r) for r in panels)
+    allp = np.concatenate([data.positions(t) for row in panels for _, ts in row for t in ts])
+    lo, hi = allp.min(axis=0) - 3, allp.max(axis=0) + 3
+    ratio = float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-6), 0.3, 2.0))
+    fig, axs = plt.subplots(rows, cols, figsize=(max(4.8 * cols, 9.0), (4.8 * ratio + 1.3) * rows + 0.6),
+                            squeeze=False)
+    titles = []
+    for r, row in enumerate(panels):
+        for k, (title, ts) in enumerate(row):
+            ax = axs[r, k]
+            _plot_set(ax, ts, lw=0.8)
+            _head_view(ax, title)
+            ax.set_aspect("equal", adjustable="box")
+            ax.set_xlim(hi[0], lo[0])       # inverted: + yaw (left) on the left
+            ax.set_ylim(hi[1], lo[1])       # inverted: + pitch (down) at the bottom
+            titles.append(title)
+        for k in range(len(row), cols):
+            axs[r, k].axis("off")
+    fig.suptitle(f"Fig. 4a for {n} models: samples from each VAE prior z ~ N(0, I)\n"
+                 "beside the human data (colour = direction of the end point)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return titles
 
 
 def _profiles(trajs, fps: float) -> np.ndarray:
@@ -347,40 +461,98 @@ def write_figures(out: Path, res: dict, human_all: list[np.ndarray], fps: float,
     return names
 
 
-def run_eval(out_dir: str | os.PathLike, generators: list[tuple[str, MotionGenerator]],
-             human: list[np.ndarray], fps: float, *, min_frames: int = 5, n_prior: int = 200,
-             grid_n: int = GRID_N, seed: int = 0, figures: bool = True, human_sources: list[str] = ()) -> dict:
-    """Evaluate one or more models against the human data; write PNGs and metrics.json.
+@dataclass
+class EvalCase:
+    """One model and the human data it is evaluated against."""
 
-    The first model's numbers are the top level of metrics.json; with several
-    models each gets its own entry under "models" and its figures in a subfolder.
+    label: str                          # the model, as named in metrics.json and the legends
+    gen: MotionGenerator
+    human: list[np.ndarray]
+    fps: float
+    data: list[dict]                    # the human data files: {"path", "sha256", "trajectories"}
+    choice: dict = field(default_factory=dict)   # how the model was chosen ({"how": "given"|"found"|...})
+    folder: str | None = None           # subfolder of its figures (several models)
+
+    @property
+    def data_key(self) -> tuple:
+        return tuple(d.get("sha256") or d["path"] for d in self.data)
+
+    @property
+    def data_label(self) -> str:
+        return " + ".join(Path(d["path"]).name for d in self.data) or "human data"
+
+
+def run_cases(out_dir: str | os.PathLike, cases: list[EvalCase], *, min_frames: int = 5, n_prior: int = 200,
+              grid_n: int = GRID_N, seed: int = 0, figures: bool = True) -> dict:
+    """Evaluate each model against its own human data; write PNGs and metrics.json.
+
+    The first model's numbers are the top level of metrics.json; every model
+    gets an entry under "models" (its numbers, the model, its data and how it
+    was chosen). With several models each has its figures in a subfolder and
+    `compare_models.png` / `compare_prior_samples.png` overlay them all; the
+    top-level "figures" lists every file written.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results = {}
-    for label, gen in generators:
-        res = evaluate_model(gen, human, fps, min_frames=min_frames, n_prior=n_prior, grid_n=grid_n, seed=seed)
-        sub = out if len(generators) == 1 else out / _slug(label)
-        sub.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict] = {}
+    entries = []
+    used_folders: set[str] = set()
+    for case in cases:
+        label = case.label
+        k = 2
+        while label in results:
+            label = f"{case.label} ({k})"
+            k += 1
+        res = evaluate_model(case.gen, case.human, case.fps, min_frames=min_frames, n_prior=n_prior,
+                             grid_n=grid_n, seed=seed)
+        if len(cases) == 1:
+            sub = out
+        else:
+            base = _slug(case.folder or label)
+            name, k = base, 2
+            while name in used_folders:
+                name, k = f"{base}_{k}", k + 1
+            used_folders.add(name)
+            sub = out / name
+        if figures:
+            sub.mkdir(parents=True, exist_ok=True)
         res["figures"] = [str((sub / n).relative_to(out)) for n in
-                          (write_figures(sub, res, human, fps, grid_n) if figures else [])]
+                          (write_figures(sub, res, case.human, case.fps, grid_n) if figures else [])]
         res["model"] = label
-        res["trained_on"] = gen.info.get("data", [])
+        res["data"] = list(case.data)
+        res["model_choice"] = dict(case.choice)
+        res["trained_on"] = case.gen.info.get("data", [])
         results[label] = res
-    compare = []
+        entries.append({"label": label, "res": res, "fps": case.fps, "data_key": case.data_key,
+                        "data_label": case.data_label})
+    compare: list[str] = []
+    drawn: dict = {}
     if len(results) > 1 and figures:
-        fig_compare(out / "compare_models.png", results, fps)
-        compare = ["compare_models.png"]
+        drawn = fig_compare(out / "compare_models.png", entries)
+        drawn["prior_samples"] = fig_compare_prior(out / "compare_prior_samples.png", entries)
+        compare = ["compare_models.png", "compare_prior_samples.png"]
     for res in results.values():
         res.pop("_")
     first = next(iter(results.values()))
-    doc = {**first, "human_data": list(human_sources)}
+    doc = {**first, "human_data": [d["path"] for d in first["data"]]}
+    doc["models"] = results
+    doc["figures"] = compare + [f for res in results.values() for f in res["figures"]]
     if len(results) > 1:
-        doc["models"] = results
-        doc["figures"] = compare + first["figures"]
+        doc["comparison"] = {"figures": compare, "models": list(results),
+                             "same_human_data": len({e["data_key"] for e in entries}) == 1, "drawn": drawn}
     clean = json_safe(doc)
     (out / "metrics.json").write_text(json.dumps(clean, indent=2) + "\n", encoding="utf-8")
     return clean
+
+
+def run_eval(out_dir: str | os.PathLike, generators: list[tuple[str, MotionGenerator]],
+             human: list[np.ndarray], fps: float, *, min_frames: int = 5, n_prior: int = 200,
+             grid_n: int = GRID_N, seed: int = 0, figures: bool = True, human_sources: list[str] = ()) -> dict:
+    """Evaluate one or more models against the same human data (`run_cases`)."""
+    d = [{"path": str(s)} for s in human_sources] or [{"path": "human data"}]
+    cases = [EvalCase(label, gen, human, fps, d) for label, gen in generators]
+    return run_cases(out_dir, cases, min_frames=min_frames, n_prior=n_prior, grid_n=grid_n, seed=seed,
+                     figures=figures)
 
 
 def _slug(s: str) -> str:

@@ -43,6 +43,7 @@ Targets outside what the model knows, on purpose:
 from __future__ import annotations
 
 import json
+import logging
 import os
 import zipfile
 from dataclasses import dataclass
@@ -119,6 +120,52 @@ def _clamp_path(d: np.ndarray, start: tuple[float, float] | None, limits) -> tup
     return np.diff(np.vstack([s0, held]), axis=0), moved
 
 
+def _warn_overridden(mc: MotionConfig, arrays: dict[str, np.ndarray], gen: "MotionGenerator",
+                     where: Path) -> None:
+    """One warning when `[motion] fps / alpha_yaw / alpha_pitch`, set in the
+    config, differ from the values the model was trained with (the model's win:
+    its MLP and decoder only make sense with them). Values left at their
+    defaults, and set values equal to the model's, say nothing."""
+    set_keys = mc.model_fields_set
+    theirs = {}
+    if "fps" in arrays:
+        theirs["fps"] = gen.fps
+    if "alpha" in arrays:
+        theirs["alpha_yaw"], theirs["alpha_pitch"] = float(gen.alpha[0]), float(gen.alpha[1])
+    diff = [f"{k} = {getattr(mc, k):g} (the model's: {v:g})" for k, v in theirs.items()
+            if k in set_keys and not np.isclose(getattr(mc, k), v, rtol=1e-6, atol=0.0)]
+    if diff:
+        logging.getLogger("gazed").warning(
+            "[motion] %s ignored: %s was trained with its own value%s, which %s used",
+            ", ".join(diff), where, "s" if len(diff) > 1 else "", "are" if len(diff) > 1 else "is")
+
+
+def models_trained_on(sha256: str, roots: list[str | os.PathLike]) -> list[Path]:
+    """Model folders (direct subfolders of `roots` with a motion.npz and a
+    training.json) whose training.json `data` is exactly one file with this
+    sha256: the models trained on that dataset alone. In the order of `roots`,
+    then by folder name; unreadable training.json files are skipped."""
+    found: list[Path] = []
+    for root in roots:
+        r = Path(root)
+        if not r.is_dir():
+            continue
+        for sub in sorted(p for p in r.iterdir() if p.is_dir()):
+            info_path = sub / INFO_FILE
+            if not info_path.is_file() or not (sub / MODEL_FILE).is_file():
+                continue
+            try:
+                info = json.loads(info_path.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                continue
+            d = info.get("data") if isinstance(info, dict) else None
+            if (isinstance(d, list) and len(d) == 1 and isinstance(d[0], dict)
+                    and d[0].get("sha256") == sha256
+                    and sub.resolve() not in {x.resolve() for x in found}):
+                found.append(sub)
+    return found
+
+
 @dataclass
 class _Plan:
     target: np.ndarray      # where the trajectory must end (after clamping)
@@ -173,12 +220,14 @@ class MotionGenerator:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
             raise ModelError(f"{info_path}: unreadable ({err.__class__.__name__})") from None
         try:
-            return cls(arrays, fps=mc.fps, alpha=(mc.alpha_yaw, mc.alpha_pitch),
-                       endpoint_correction=mc.endpoint_correction, info=info)
+            gen = cls(arrays, fps=mc.fps, alpha=(mc.alpha_yaw, mc.alpha_pitch),
+                      endpoint_correction=mc.endpoint_correction, info=info)
         except KeyError as err:
             raise ModelError(f"{f}: motion model lacks {err}") from None
         except ValueError as err:
             raise ModelError(f"{f}: inconsistent motion model ({err})") from None
+        _warn_overridden(mc, arrays, gen, f.parent if f.name == MODEL_FILE else f)
+        return gen
 
     # ---- the networks ----------------------------------------------------
     def latent(self, targets_deg: np.ndarray) -> np.ndarray:
