@@ -327,6 +327,32 @@ def test_a_lost_live_device_is_reported_and_reopened_with_back_off():
     assert src.stats.state == "ended"
 
 
+def test_a_device_hanging_in_its_reopen_does_not_hold_up_the_exit():
+    """A USB camera can hang inside its open; the loop (and SIGTERM's 2 s) must not wait for it."""
+    from gazed.capture.supervisor import supervise
+
+    class Hangs(_Flaky):
+        def open(self):
+            self.opens += 1
+            if self.opens >= 2:
+                time.sleep(3.0)               # stuck in the driver
+
+    src = Hangs()
+    src.open()
+
+    async def main():
+        stop = asyncio.Event()
+        task = asyncio.create_task(supervise(src, Collect(), stop, retry_min_s=0.05))
+        while src.opens < 2:
+            await asyncio.sleep(0.01)
+        stop.set()
+        task.cancel()                         # what the daemon's shutdown does with its tasks
+
+    t0 = time.monotonic()
+    asyncio.run(main())
+    assert time.monotonic() - t0 < 1.5
+
+
 def test_a_file_source_failure_is_not_retried(tmp_path):
     from gazed.capture.supervisor import supervise
 

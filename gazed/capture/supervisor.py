@@ -14,11 +14,45 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import threading
+from collections.abc import Callable
+from typing import TypeVar
 
 from gazed.capture.base import Sink, Source
 from gazed.errors import GazedError
 
 log = logging.getLogger("gazed")
+
+T = TypeVar("T")
+
+
+async def in_daemon_thread(fn: Callable[[], T]) -> T:
+    """`fn()` on a daemon thread of its own, awaited from the loop.
+
+    Not `asyncio.to_thread`: a USB camera that hangs in its open would keep a
+    default-executor thread busy, and `asyncio.run` waits for those threads at
+    exit, so SIGTERM could not end the daemon within its 2 s. A daemon thread is
+    simply left behind when the process exits.
+    """
+    loop = asyncio.get_running_loop()
+    fut: asyncio.Future[T] = loop.create_future()
+
+    def settle(ok: bool, value) -> None:
+        if not fut.done():
+            (fut.set_result if ok else fut.set_exception)(value)
+
+    def work() -> None:
+        try:
+            outcome = (True, fn())
+        except BaseException as err:   # handed to the awaiting task, raised there
+            outcome = (False, err)
+        try:
+            loop.call_soon_threadsafe(settle, *outcome)
+        except RuntimeError:           # the loop has closed meanwhile: nobody waits any more
+            pass
+
+    threading.Thread(target=work, name="gazed-open", daemon=True).start()
+    return await fut
 
 
 async def supervise(source: Source, sink: Sink, stop: asyncio.Event, *,
@@ -43,7 +77,7 @@ async def supervise(source: Source, sink: Sink, stop: asyncio.Event, *,
             except asyncio.TimeoutError:
                 pass
             try:
-                await asyncio.to_thread(source.open)      # opening a device may block
+                await in_daemon_thread(source.open)      # opening a device may block
             except GazedError as err:
                 source.stats.error = str(err)
                 delay = min(2.0 * delay, retry_max_s)
