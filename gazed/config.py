@@ -92,8 +92,8 @@ class FacesConfig(Section):
 
     model: Literal["full_range", "short_range"] = "full_range"   # the scan for new faces
     min_confidence: float = Field(0.5, ge=0, le=1)
-    iou_threshold: float = Field(0.5, gt=0, lt=1)
-    max_missing_frames: int = Field(10, ge=0)
+    iou_threshold: float = Field(paper.ASD_TRACK_IOU, gt=0, lt=1)
+    max_missing_frames: int = Field(paper.ASD_MAX_MISSING_FRAMES, ge=0)
     tiles: tuple[int, int] = (2, 2)                     # scan grid (cols, rows) besides the whole frame
     roi_scale: float = Field(3.0, ge=0)                 # re-find a tracked face in a square this many
                                                         # times its size; 0 = scan every pass instead
@@ -137,6 +137,9 @@ class AttentionConfig(Section):
     # every decision score below this = silence. The model's logits, AVA weights, 1 s
     # windows: a speaker's 0.5 s mean is above -1 on 88 % of speaking ticks of the demo,
     # a frozen listener never is, talking faces with silent audio stay below -2.7.
+    # Below this decision score every face counts as silent. Light-ASD's 1 s-window logits
+    # are low: with the AVA weights a speaker's 0.5 s mean is mostly -1..+1, a listener's
+    # about -2.2, silence below -2.7 (measured: README, gazed.perception.silence_eval).
     silence_threshold: float = -1.0
     on_silence: Literal["sample", "hold"] = "sample"    # "sample" is the paper's behaviour
     seed: int | None = None

@@ -1,5 +1,6 @@
 """Fixation choice: geometry, signs, softmax sampling, mounts, silence."""
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -45,7 +46,7 @@ def test_softmax_weight():
 
 def test_sampling_follows_the_softmax():
     faces = [F(1, box_at(100, 240), 0.5), F(2, box_at(540, 240), 0.0)]
-    att = Attention(beta=2.0, hfov_deg=90, mount="static", seed=1)
+    att = Attention(silence_threshold=-1.0, beta=2.0, hfov_deg=90, mount="static", seed=1)
     picks = [att.choose(faces, W, H, head=(0, 0)).face_id for _ in range(4000)]
     frac = picks.count(1) / len(picks)
     assert frac == pytest.approx(softmax([0.5, 0.0], 2.0)[0], abs=0.03)     # e/(e+1) = 0.73
@@ -53,13 +54,13 @@ def test_sampling_follows_the_softmax():
 
 def test_seeded_choices_repeat():
     faces = [F(i, box_at(100 + 100 * i, 240), 0.0) for i in range(4)]
-    a = [Attention(beta=2, hfov_deg=90, mount="static", seed=7).choose(faces, W, H, (0, 0)).face_id for _ in range(1)]
-    b = [Attention(beta=2, hfov_deg=90, mount="static", seed=7).choose(faces, W, H, (0, 0)).face_id for _ in range(1)]
+    a = [Attention(silence_threshold=-1.0, beta=2, hfov_deg=90, mount="static", seed=7).choose(faces, W, H, (0, 0)).face_id for _ in range(1)]
+    b = [Attention(silence_threshold=-1.0, beta=2, hfov_deg=90, mount="static", seed=7).choose(faces, W, H, (0, 0)).face_id for _ in range(1)]
     assert a == b
 
 
 def test_left_face_gives_positive_yaw_and_low_face_positive_pitch():
-    att = Attention(beta=2.0, hfov_deg=90, mount="static", seed=0)
+    att = Attention(silence_threshold=-1.0, beta=2.0, hfov_deg=90, mount="static", seed=0)
     c = att.choose([F(3, box_at(160, 400), 5.0)], W, H, head=(0, 0))
     assert c.face_id == 3 and c.yaw > 0 and c.pitch > 0
     assert (c.rel_yaw, c.rel_pitch) == pytest.approx(pixel_to_angles(160, 400, W, H, 90))
@@ -68,14 +69,14 @@ def test_left_face_gives_positive_yaw_and_low_face_positive_pitch():
 def test_mounts():
     face = [F(1, box_at(160, 240), 1.0)]
     rel = pixel_to_angles(160, 240, W, H, 90)[0]
-    head = Attention(beta=2, hfov_deg=90, mount="head", seed=0).choose(face, W, H, head=(10, -5), initial=(2, 1))
-    static = Attention(beta=2, hfov_deg=90, mount="static", seed=0).choose(face, W, H, head=(10, -5), initial=(2, 1))
+    head = Attention(silence_threshold=-1.0, beta=2, hfov_deg=90, mount="head", seed=0).choose(face, W, H, head=(10, -5), initial=(2, 1))
+    static = Attention(silence_threshold=-1.0, beta=2, hfov_deg=90, mount="static", seed=0).choose(face, W, H, head=(10, -5), initial=(2, 1))
     assert head.yaw == pytest.approx(10 + rel) and head.pitch == pytest.approx(-5)
     assert static.yaw == pytest.approx(2 + rel) and static.pitch == pytest.approx(1)
 
 
 def test_no_face_the_head_stays():
-    assert Attention(beta=2, hfov_deg=90, mount="head").choose([], W, H, head=(0, 0)) is None
+    assert Attention(silence_threshold=-1.0, beta=2, hfov_deg=90, mount="head").choose([], W, H, head=(0, 0)) is None
 
 
 def test_silence_sample_is_the_papers_behaviour():
@@ -137,7 +138,33 @@ def test_a_newest_frame_dip_does_not_flip_a_decisive_choice():
     # a speaker whose newest frame dips below a listener (the edge of the model's context)
     speaker = FS(0, box_at(100, 240), score=-2.5, frame_scores=(1.0,) * 24 + (-2.5,))
     listener = FS(1, box_at(540, 240), score=-2.0, frame_scores=(-2.0,) * 25)
-    newest = Attention(beta=50, hfov_deg=90, mount="static", seed=0, score_frames=1)
-    window = Attention(beta=50, hfov_deg=90, mount="static", seed=0, score_frames=12)
+    newest = Attention(silence_threshold=-1.0, beta=50, hfov_deg=90, mount="static", seed=0, score_frames=1)
+    window = Attention(silence_threshold=-1.0, beta=50, hfov_deg=90, mount="static", seed=0, score_frames=12)
     assert newest.choose([speaker, listener], W, H, (0, 0)).face_id == 1
     assert window.choose([speaker, listener], W, H, (0, 0)).face_id == 0
+
+
+def test_pose_history_interpolates_between_encoder_readings():
+    from gazed.motion.pose_history import PoseHistory
+
+    h = PoseHistory(maxlen=3)
+    assert h.at(0.0) is None
+    for t, y in [(-1.0, -50.0), (0.0, 0.0), (1.0, 10.0), (2.0, 30.0)]:   # the first falls out (maxlen 3)
+        h.add(t, y, -y / 10)
+    assert len(h) == 3
+    assert h.at(0.5) == pytest.approx((5.0, -0.5))
+    assert h.at(1.75) == pytest.approx((25.0, -2.5))
+    assert h.at(5.0) == pytest.approx((30.0, -3.0))          # newer than the newest: the newest
+    assert h.at(-1.0) == pytest.approx((0.0, 0.0))           # older than the oldest kept: the oldest
+
+
+def test_should_move_only_when_the_head_is_off_the_chosen_face():
+    from gazed.attention import Choice, should_move
+
+    c = Choice(face_id=1, yaw=20.0, pitch=5.0, rel_yaw=20.0, rel_pitch=5.0, probability=1.0, score=1.0,
+               silent=False, held=False, half_yaw=4.0, half_pitch=6.0)
+    assert not should_move((17.0, 0.0), (20.0, 5.0), c, min_move_deg=1.0)     # inside the face
+    assert should_move((15.0, 5.0), (20.0, 5.0), c, min_move_deg=1.0)         # 5 deg off in yaw
+    assert should_move((20.0, -2.0), (20.0, 5.0), c, min_move_deg=1.0)        # 7 deg off in pitch
+    small = dataclasses.replace(c, half_yaw=0.2, half_pitch=0.2)
+    assert not should_move((19.5, 5.5), (20.0, 5.0), small, min_move_deg=1.0)  # the floor wins

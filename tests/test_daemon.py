@@ -455,24 +455,13 @@ def test_busy_worker_drops_snapshots_instead_of_queueing(tmp_path):
     assert len(faces) == d.scores.total
 
 
-def test_pose_history_interpolates_for_a_head_mounted_camera(tmp_path):
-    d = build(tmp_path, 1.0, camera={"mount": "head"})
-    assert d.mount == "head"
-    for t, y in [(0.0, 0.0), (1.0, 10.0), (2.0, 30.0)]:
-        d._poses.append((t, y, -y / 10))
-    assert d.pose_at(0.5) == pytest.approx((5.0, -0.5))
-    assert d.pose_at(1.75) == pytest.approx((25.0, -2.5))
-    assert d.pose_at(5.0) == pytest.approx((30.0, -3.0))     # newer than the newest: the newest
-    assert d.pose_at(-1.0) == pytest.approx((0.0, 0.0))
-    d.recorder.close()
-
-
 def test_snapshots_carry_the_head_pose_of_each_frame_minus_the_camera_latency(tmp_path):
     from gazed.frames import AudioChunk, VideoFrame
 
     d = build(tmp_path, 1.0, camera={"mount": "head", "latency_s": 0.25})
+    assert d.pose_at(1.0) is None                          # no encoder reading yet: no pose
     for t, y in [(0.0, 0.0), (1.0, 10.0), (2.0, 30.0)]:
-        d._poses.append((t, y, 0.0))
+        d.poses.add(t, y, 0.0)
     img = np.zeros((48, 64, 3), np.uint8)
     d.buffer.push_audio(AudioChunk(1.0, np.zeros(16000, np.int16), 16000))
     for k in range(26):                                   # frames at 1.0 .. 2.0 s (file time)

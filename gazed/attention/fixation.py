@@ -90,7 +90,7 @@ class Attention:
     """
 
     def __init__(self, *, beta: float, hfov_deg: float, mount: Literal["head", "static"],
-                 silence_threshold: float = 0.0, on_silence: Literal["sample", "hold"] = "sample",
+                 silence_threshold: float, on_silence: Literal["sample", "hold"] = "sample",
                  seed: int | None = None, score_frames: int = 1) -> None:
         self.beta = beta
         self.score_frames = max(1, int(score_frames))
@@ -131,3 +131,12 @@ class Attention:
                       score=scores[i], silent=silent, held=held,
                       half_yaw=abs(left - right) / 2.0, half_pitch=abs(bottom - top) / 2.0,
                       top_face_id=faces[top_i].track_id, top_score=scores[top_i])
+
+
+def should_move(head: tuple[float, float], target: tuple[float, float], choice: Choice,
+                min_move_deg: float) -> bool:
+    """Whether a fixation is worth a move: not when the head already points inside the
+    chosen face (its angular half-size, at least `min_move_deg`), since a glance from one
+    eye of a face to its other would only jiggle the head."""
+    return (abs(head[0] - target[0]) > max(choice.half_yaw, min_move_deg)
+            or abs(head[1] - target[1]) > max(choice.half_pitch, min_move_deg))

@@ -16,6 +16,7 @@ import argparse
 import os
 from pathlib import Path
 
+from gazed import paper
 from gazed.config import Config, TrainConfig
 
 
@@ -56,9 +57,9 @@ def load_training_data(sources: list[str | os.PathLike | None], cfg: TrainConfig
         if fps is not None and f != fps:
             raise GazedError(f"{path}: fps {f} differs from the other datasets' {fps}")
         fps = f
-        too_long = [i for i, x in enumerate(t) if len(x) > 60]
+        too_long = [i for i, x in enumerate(t) if len(x) > paper.TRAJ_LEN]
         if too_long:
-            raise GazedError(f"{path}: trajectory {too_long[0]} is longer than 60 frames")
+            raise GazedError(f"{path}: trajectory {too_long[0]} is longer than {paper.TRAJ_LEN} frames")
         moves = data.movements(t, cfg.min_frames)
         files.append({"path": shown_path(path), "sha256": data.sha256(path), "trajectories": len(t),
                       "movements": len(moves)})

@@ -1,7 +1,7 @@
 """The asyncio application: one loop, a few long-lived tasks, one clean shutdown.
 
     capture tasks --push--> RingBuffer
-    score ticker (every asd.interval_s) --snapshot--> worker pool (threads)
+    score ticker (every asd.interval_s) --snapshot--> the scoring worker (one thread)
         -> faces + scores -> Attention -> fixation -> motion task -> Robot
     joints sampler (20 Hz) -> record + pose history;  status line;  watchdog
     health socket (answers from counters, never waits on the robot or scorer)
@@ -33,7 +33,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from gazed.attention import Attention, Choice, decision_score
+from gazed.attention import Attention, Choice, decision_score, should_move
 from gazed.buffer import RingBuffer
 from gazed.capture.base import Source
 from gazed.capture.supervisor import supervise
@@ -45,6 +45,7 @@ from gazed.daemon.worker import WorkerThread
 from gazed.errors import ConfigError, GazedError
 from gazed.frames import Snapshot
 from gazed.health.server import HealthServer
+from gazed.motion.pose_history import PoseHistory
 from gazed.robot.base import Robot, RobotUnavailable
 
 log = logging.getLogger("gazed")
@@ -120,9 +121,10 @@ class Daemon:
         self.in_flight = 0
         self.head: tuple[float, float] | None = None
         self.initial: tuple[float, float] = (0.0, 0.0)
-        self._poses: deque[tuple[float, float, float]] = deque(maxlen=int(JOINTS_HZ * 10))
+        self.poses = PoseHistory(maxlen=int(JOINTS_HZ * 10))   # the last 10 s of measured poses
         self._move: asyncio.Task | None = None
         self._tasks: list[asyncio.Task] = []
+        self._scoring: set[asyncio.Task] = set()      # the ticks being scored (at most `workers`)
         self._stop = asyncio.Event()
         self._stop_reason = ""
         self._announced = False
@@ -154,19 +156,8 @@ class Daemon:
 
     def pose_at(self, t: float) -> tuple[float, float] | None:
         """The measured head pose at record time `t` (interpolated; the newest if later)."""
-        if not self._poses:
-            return self.head
-        if t >= self._poses[-1][0]:
-            return self._poses[-1][1:]
-        prev = None
-        for item in reversed(self._poses):
-            if item[0] <= t:
-                if prev is None:
-                    return item[1:]
-                a = (t - item[0]) / max(prev[0] - item[0], 1e-9)
-                return (item[1] + a * (prev[1] - item[1]), item[2] + a * (prev[2] - item[2]))
-            prev = item
-        return self._poses[0][1:]
+        pose = self.poses.at(t)
+        return self.head if pose is None else pose
 
     # ---- run -------------------------------------------------------------------
     async def run(self) -> int:
@@ -249,13 +240,14 @@ class Daemon:
         finally:
             for s in self.sources:
                 s.stop()
+            for r in runs:          # whatever ended this task, no source task outlives it
+                r.cancel()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(asyncio.gather(*runs, return_exceptions=True), 0.5)
         if self._file is not None and not self._stop.is_set():
             log.info("end of %s", self.source_label)
             await self._drain()
             self.request_stop("end of the input")
-        else:
-            for r in runs:
-                r.cancel()
 
     async def _drain(self) -> None:
         """Let the last scoring and the current move finish (bounded)."""
@@ -282,7 +274,9 @@ class Daemon:
             else:
                 self._in_flight_since = time.monotonic()
                 self.in_flight += 1
-                asyncio.create_task(self._score(self._snapshot()), name="score-one")
+                task = asyncio.create_task(self._score(self._snapshot()), name="score-one")
+                self._scoring.add(task)
+                task.add_done_callback(self._score_done)
             next_t += interval
             late = loop.time() - next_t
             if late > interval / 2:     # the loop itself stalled: the ticks it missed are drops too
@@ -290,6 +284,18 @@ class Daemon:
                 self.dropped += missed
                 next_t += missed * interval
             await asyncio.sleep(max(0.0, next_t - loop.time()))
+
+    def _score_done(self, task: asyncio.Task) -> None:
+        """A tick's task ended: forget it; an error after the scorer (attention, the record)
+        is counted and reported like a scorer's, never left unretrieved."""
+        self._scoring.discard(task)
+        if task.cancelled():
+            return
+        err = task.exception()
+        if err is not None:
+            self.score_errors += 1
+            self.last_error = f"deciding: {type(err).__name__}: {err}"
+            log.error("deciding on a scored snapshot failed", exc_info=err)
 
     def _input_stale(self) -> bool:
         """The newest frame is older than STALE_S on its source's clock (a live device lost)."""
@@ -303,7 +309,7 @@ class Daemon:
         """The buffer now; for a head-mounted camera with the head's pose at each frame,
         so the scorer can follow faces through the head's own moves."""
         snap = self.buffer.snapshot()
-        if self.mount != "head" or not snap.frames or not self._poses:
+        if self.mount != "head" or not snap.frames or not len(self.poses):
             return snap
         lag = self.config.camera.latency_s
         poses = tuple(self.pose_at(self.to_record_t(f.t) - lag) or (0.0, 0.0) for f in snap.frames)
@@ -375,10 +381,8 @@ class Daemon:
         if not rob.connected:
             log.info("%s: no move (robot unavailable: %s)", what, rob.detail)
             return
-        head = self.head or (0.0, 0.0)
-        ty, tp, _ = self.robot.limits.clamp(choice.yaw, choice.pitch)
-        floor = self.config.attention.min_move_deg
-        if abs(head[0] - ty) <= max(choice.half_yaw, floor) and abs(head[1] - tp) <= max(choice.half_pitch, floor):
+        target = self.robot.limits.clamp(choice.yaw, choice.pitch)[:2]
+        if not should_move(self.head or (0.0, 0.0), target, choice, self.config.attention.min_move_deg):
             self.stays += 1
             log.info("%s: stay (already on that face)", what)
             return
@@ -458,7 +462,7 @@ class Daemon:
         if self._file is not None and not self._file.started:
             return                  # no media time yet: nothing to put the pose against
         t = self.now()
-        self._poses.append((t, y, p))
+        self.poses.add(t, y, p)
         self.recorder.write(t, "joints", yaw=round(y, 3), pitch=round(p, 3))
 
     async def _sample_joints_once(self) -> None:
@@ -623,9 +627,11 @@ class Daemon:
             self._move.cancel()                    # Robot.play stops the head where it is
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await asyncio.wait_for(self._move, 0.5)
-        for task in self._tasks:
+        pending = [*self._tasks, *self._scoring]
+        for task in pending:
             task.cancel()
-        await asyncio.wait(self._tasks, timeout=0.5) if self._tasks else None
+        if pending:
+            await asyncio.wait(pending, timeout=0.5)
         with contextlib.suppress(Exception):
             await asyncio.wait_for(self._sample_joints_once(), 0.2)   # the pose we leave it in
         with contextlib.suppress(Exception):

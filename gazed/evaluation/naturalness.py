@@ -49,6 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazed import paper
 from gazed.config import Config
 from gazed.evaluation.figures import save as save_figure
 from gazed.jsonsafe import json_safe
@@ -85,7 +86,8 @@ class Execution:
     t: np.ndarray                   # s, one reading per control cycle, t[0] = 0 (before any command)
     yaw: np.ndarray                 # measured, degrees
     pitch: np.ndarray
-    planned: np.ndarray | None = None   # (T, 2) the VAE's absolute set-points at 30 Hz
+    planned: np.ndarray | None = None   # (T, 2) the VAE's absolute set-points ...
+    planned_fps: float = paper.MOTION_FPS  # ... at the motion model's rate
 
     def resampled(self, fps: float) -> tuple[np.ndarray, np.ndarray]:
         """The encoder log linearly resampled to `fps` (the human data's rate)."""
@@ -158,7 +160,7 @@ def execute_vae(gen: MotionGenerator, head: SimulatedHead, target: tuple[float, 
         cmds = [Command(float(t), float(a), float(b)) for t, (a, b) in zip(traj.times, pos)]
         t, y, p = execute(head, cmds)
     ty, tp, _ = head.limits.clamp(*target)
-    return Execution((ty, tp), t, y, p, planned=pos)
+    return Execution((ty, tp), t, y, p, planned=pos, planned_fps=traj.fps)
 
 
 def execute_baseline(head: SimulatedHead, target: tuple[float, float], speed_fraction: float) -> Execution:
@@ -440,7 +442,8 @@ def fig_examples(path: Path, res: dict, n: int = 6, dpi: int = 100) -> None:
     runs = res["_"]["runs"]
     targets = res["_"]["targets_grid"]
     # the corners and edges of the box, where both joints move a lot
-    order = np.argsort(-(np.abs(targets[:, 0] / 35.0) + np.abs(targets[:, 1] / 25.0)), kind="stable")
+    order = np.argsort(-(np.abs(targets[:, 0] * paper.ALPHA_YAW) + np.abs(targets[:, 1] * paper.ALPHA_PITCH)),
+                       kind="stable")
     pick = [int(j) for j in order[: max(1, n)]]
     fig, axs = plt.subplots(2, (len(pick) + 1) // 2, figsize=(4.2 * ((len(pick) + 1) // 2), 6.5), squeeze=False)
     for ax, i in zip(axs.ravel(), pick):
@@ -449,7 +452,7 @@ def fig_examples(path: Path, res: dict, n: int = 6, dpi: int = 100) -> None:
             ax.plot(e.t, e.yaw, color=COLORS[c], lw=1.6, label=f"{c}: yaw")
             ax.plot(e.t, e.pitch, color=COLORS[c], ls="--", lw=1.6, label=f"{c}: pitch")
             if e.planned is not None:
-                tp = np.arange(len(e.planned)) / 30.0
+                tp = np.arange(len(e.planned)) / e.planned_fps
                 ax.plot(tp, e.planned[:, 0], color=COLORS[c], lw=0.8, alpha=0.5, ls=":")
                 ax.plot(tp, e.planned[:, 1], color=COLORS[c], lw=0.8, alpha=0.5, ls=":")
         ax.set(title=f"target ({targets[i, 0]:+.0f}, {targets[i, 1]:+.0f}) deg", xlabel="s", ylabel="deg")

@@ -39,19 +39,12 @@ from gazed.attention.fixation import pixel_to_angles, softmax
 from gazed.evaluation.figures import save as save_figure
 from gazed.evaluation.record import Record, Truth, read_record, read_truth
 from gazed.jsonsafe import json_safe
+from gazed.perception.faces import iou
 
 POINT_TOL_DEG = 10.0
 REACTION_S = 2.0
 GRID_HZ = 20.0
 MATCH_IOU = 0.3
-
-
-def iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def match_faces(rec: Record, truth: Truth) -> dict[int, int]:
@@ -101,7 +94,7 @@ def _move_spans(rec: Record) -> tuple[list[tuple[float, float | None, dict]], in
     return spans, overlapping
 
 
-def analyse(rec: Record, truth: Truth | None = None, *, hfov_deg: float = 90.0,
+def analyse(rec: Record, truth: Truth | None = None, *, hfov_deg: float = paper.CAMERA_HFOV_DEG,
             size: tuple[int, int] = (640, 480), tol_deg: float = POINT_TOL_DEG,
             reaction_s: float = REACTION_S) -> dict[str, Any]:
     """The summary numbers (and, under "_", what the figure needs)."""
@@ -344,7 +337,7 @@ def _title(res: dict) -> str:
 
 
 def run(record: str | os.PathLike, out_dir: str | os.PathLike, *, truth: str | os.PathLike | None = None,
-        skip_bad: bool = False, hfov_deg: float = 90.0, size: tuple[int, int] = (640, 480),
+        skip_bad: bool = False, hfov_deg: float = paper.CAMERA_HFOV_DEG, size: tuple[int, int] = (640, 480),
         tol_deg: float = POINT_TOL_DEG, reaction_s: float = REACTION_S, figures: bool = True) -> dict:
     """Read (everything first, so a bad file writes nothing), analyse, write
     `summary.json` and `report.png` into `out_dir`; returns the summary."""

@@ -545,15 +545,5 @@ def run_cases(out_dir: str | os.PathLike, cases: list[EvalCase], *, min_frames: 
     return clean
 
 
-def run_eval(out_dir: str | os.PathLike, generators: list[tuple[str, MotionGenerator]],
-             human: list[np.ndarray], fps: float, *, min_frames: int = 5, n_prior: int = 200,
-             grid_n: int = GRID_N, seed: int = 0, figures: bool = True, human_sources: list[str] = ()) -> dict:
-    """Evaluate one or more models against the same human data (`run_cases`)."""
-    d = [{"path": str(s)} for s in human_sources] or [{"path": "human data"}]
-    cases = [EvalCase(label, gen, human, fps, d) for label, gen in generators]
-    return run_cases(out_dir, cases, min_frames=min_frames, n_prior=n_prior, grid_n=grid_n, seed=seed,
-                     figures=figures)
-
-
 def _slug(s: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s).strip("_") or "model"

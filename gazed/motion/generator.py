@@ -2,7 +2,7 @@
 
 target (yaw, pitch) in degrees, relative to the current pose
   -> normalise (alpha_yaw = 1/35, alpha_pitch = 1/25)
-  -> fixation MLP -> latent z -> VAE decoder -> 60 per-frame deltas at 30 Hz
+  -> fixation MLP -> latent z -> VAE decoder -> 60 per-frame deltas at the model's rate (30 Hz)
   -> end-point correction -> `Trajectory` of 61 absolute positions, (0, 0) first.
 
 End-point correction (on unless `[motion] endpoint_correction = false`). The
@@ -48,6 +48,7 @@ import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -56,6 +57,9 @@ from gazed.config import MotionConfig
 from gazed.errors import GazedError
 from gazed.motion.trajectory import Trajectory
 from gazed.paths import models_dir
+
+if TYPE_CHECKING:                      # the robot layer is not imported to generate
+    from gazed.robot.base import JointLimits
 
 MODEL_FILE = "motion.npz"
 INFO_FILE = "training.json"
@@ -107,7 +111,7 @@ def correct_endpoint(deltas: np.ndarray, target: np.ndarray) -> np.ndarray:
     return d + w[..., None] * resid[..., None, :]
 
 
-def _clamp_path(d: np.ndarray, start: tuple[float, float] | None, limits) -> tuple[np.ndarray, int]:
+def _clamp_path(d: np.ndarray, start: tuple[float, float] | None, limits: JointLimits) -> tuple[np.ndarray, int]:
     """Hold every sample of the path inside the joints' range, not only its end:
     a human overshoot near a limit would otherwise ask the joint for more than it has.
     Returns the (T, 2) deltas of the clamped path and how many samples it moved."""
@@ -256,7 +260,8 @@ class MotionGenerator:
         return self.decode(z)
 
     # ---- planning and generation -------------------------------------------
-    def _plan(self, yaw: float, pitch: float, start: tuple[float, float] | None, limits) -> _Plan:
+    def _plan(self, yaw: float, pitch: float, start: tuple[float, float] | None,
+              limits: JointLimits | None) -> _Plan:
         target = np.array([yaw, pitch], dtype=np.float64)
         if not np.all(np.isfinite(target)):
             raise ValueError(f"target must be finite numbers, got ({yaw}, {pitch})")
@@ -284,9 +289,9 @@ class MotionGenerator:
         return d
 
     def generate(self, yaw_deg: float, pitch_deg: float, *, start: tuple[float, float] | None = None,
-                 limits=None, correct: bool | None = None) -> Trajectory:
+                 limits: JointLimits | None = None, correct: bool | None = None) -> Trajectory:
         """A trajectory to the relative target (yaw_deg, pitch_deg), HeadYaw + =
-        left, HeadPitch + = down: absolute positions at 30 Hz from (0, 0).
+        left, HeadPitch + = down: absolute positions at `self.fps` (30 Hz) from (0, 0).
         `limits` (a `gazed.robot.base.JointLimits`) with the current `start`
         pose clamps the end pose into the joints' range first."""
         plan = self._plan(float(yaw_deg), float(pitch_deg), start, limits)

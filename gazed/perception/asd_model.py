@@ -42,10 +42,12 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
+from gazed import paper
 from gazed.errors import GazedError
+from gazed.perception.mfcc import NUM_CEP
 
 WEIGHTS = ("ava", "talkset")
-CROP = 112
+CROP = paper.ASD_CROP_PX
 VISUAL_CONTEXT = 6          # the visual encoder's temporal receptive field: +-6 frames (3 blocks of k=5)
 
 
@@ -127,7 +129,7 @@ class AsdModel:
         """mfcc (4T, 13) float32 + faces (N, T, 112, 112) uint8 -> (N, T) float32 scores."""
         mfcc = np.asarray(mfcc, dtype=np.float32)
         faces = np.asarray(faces)
-        if mfcc.ndim != 2 or mfcc.shape[1] != 13:
+        if mfcc.ndim != 2 or mfcc.shape[1] != NUM_CEP:
             raise ValueError(f"mfcc must be (4T, 13), got {mfcc.shape}")
         t = min(mfcc.shape[0] // 4, faces.shape[1] if faces.ndim == 4 else 0)
         n = faces.shape[0] if faces.ndim == 4 else 0

@@ -22,6 +22,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from gazed import paper
+
 NUM_CEP = 13
 NUM_FILTERS = 26
 NFFT = 512
@@ -36,7 +38,7 @@ def _frame_params(rate: int) -> tuple[int, int]:
     return int(math.floor(WIN_S * rate + 0.5)), int(math.floor(STEP_S * rate + 0.5))
 
 
-def n_frames(n_samples: int, rate: int = 16000) -> int:
+def n_frames(n_samples: int, rate: int = paper.ASD_AUDIO_RATE) -> int:
     """How many MFCC frames `mfcc` returns for `n_samples` samples."""
     win, step = _frame_params(rate)
     if n_samples <= win:
@@ -44,7 +46,7 @@ def n_frames(n_samples: int, rate: int = 16000) -> int:
     return 1 + int(math.ceil((n_samples - win) / step))
 
 
-def samples_for_frames(frames: int, rate: int = 16000) -> int:
+def samples_for_frames(frames: int, rate: int = paper.ASD_AUDIO_RATE) -> int:
     """The fewest samples that give exactly `frames` MFCC frames (all real, no padding)."""
     win, step = _frame_params(rate)
     return (frames - 1) * step + win
@@ -76,7 +78,7 @@ def _tables(rate: int) -> tuple[np.ndarray, np.ndarray]:
     return fb.T.copy(), dct
 
 
-def mfcc(samples: np.ndarray, rate: int = 16000) -> np.ndarray:
+def mfcc(samples: np.ndarray, rate: int = paper.ASD_AUDIO_RATE) -> np.ndarray:
     """(n_samples,) int16 (or float of int16 scale) mono -> (n_frames, 13) float32 MFCC."""
     x = np.asarray(samples, dtype=np.float64).reshape(-1)
     if x.size == 0:

@@ -35,6 +35,7 @@ from gazed import paper
 from gazed.config import Config
 from gazed.frames import Snapshot, VideoFrame
 from gazed.perception import crops as C
+from gazed.perception.mfcc import NUM_CEP
 from gazed.perception.resample import GridStream
 from gazed.perception.tracking import Track, track_file
 
@@ -155,7 +156,7 @@ def analyze_source(source: FrameSource, audio: np.ndarray, config: Config, model
         model = _load_model(config, mdir)
     tracks, _ = detect_and_track(source, config, mdir, total, progress)
     faces = track_crops(source, tracks, total, progress)
-    feats = mfcc(np.asarray(audio, np.int16), RATE) if len(audio) else np.zeros((0, 13), np.float32)
+    feats = mfcc(np.asarray(audio, np.int16), RATE) if len(audio) else np.zeros((0, NUM_CEP), np.float32)
     out_tracks = []
     bar = _bar(len(tracks), "score", progress)
     try:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazed import paper
 from gazed.config import Config
 from gazed.frames import Snapshot
 
@@ -53,7 +54,7 @@ def bench_ticks(n_faces: int = 3, ticks: int = 20, config: Config | None = None,
 
     config = config or Config()
     mdir = Path(models_dir) if models_dir else default_models_dir(config.paths.models_dir)
-    buf, step = config.asd.buffer_seconds, 0.5
+    buf, step = config.asd.buffer_seconds, config.asd.interval_s
     # the rotating scan needs up to 5 detections to find everybody: allow for it
     max_warm = warmup + 8
     duration = buf + (max_warm + ticks) * step + 0.5
@@ -116,7 +117,7 @@ def bench_ticks(n_faces: int = 3, ticks: int = 20, config: Config | None = None,
     n_scored = int(np.median(faces_seen)) if faces_seen else 0
     res = {
         "faces": n_faces, "faces_tracked": n_scored, "ticks": len(rows),
-        "buffer_frames": 25, "new_s_per_tick": step,
+        "buffer_frames": int(round(buf * paper.ASD_VIDEO_FPS)), "new_s_per_tick": step,
         "weights": config.asd.weights, "precision": getattr(config.asd, "precision", None),
         "threads": config.asd.threads,
         "detection_ms": med("detection"), "tracking_ms": med("tracking"), "crops_ms": med("crops"),

@@ -15,8 +15,9 @@ frames and audio. It is stateful across calls, so a call costs what is new:
    (i.e. while it is one of the 6 newest frames of its track);
 5. MFCC of the buffer's audio, once per call;
 6. the ONNX Light-ASD (`asd_model.StreamingScorer`): audio encoder once, all
-   faces as one batch (reusing the previous call's per-frame visual work is
-   available, `reuse=True`, and off: it changes the scores, see the README).
+   faces as one batch (reusing the previous call's per-frame visual work exists
+   in `asd_model.StreamingScorer(reuse=True)` and is not used here: it changes
+   the scores, see the README).
 
 With a head-mounted camera the snapshot carries the head's pose at each frame;
 every box is then carried between frames by the head's rotation

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gazed import paper
 from gazed.perception.faces import Box, Detection, iou
 
 Warp = Callable[[Box, int, int], Box]   # (box seen at frame a, a, b) -> where it is seen at frame b
@@ -96,7 +97,8 @@ def interpolate(frames: Sequence[int], boxes: Sequence[Sequence[float]]) -> tupl
 class IouTracker:
     """Greedy IoU linking of per-frame detections into tracks with stable ids."""
 
-    def __init__(self, iou_threshold: float = 0.5, max_missing: int = 10) -> None:
+    def __init__(self, iou_threshold: float = paper.ASD_TRACK_IOU,
+                 max_missing: int = paper.ASD_MAX_MISSING_FRAMES) -> None:
         self.iou_threshold = iou_threshold
         self.max_missing = max_missing
         self._active: list[Track] = []
@@ -183,8 +185,9 @@ class IouTracker:
                 del t.frames[:k], t.boxes[:k], t.scores[:k]
 
 
-def track_file(detections: Sequence[tuple[int, list[Detection]]], iou_threshold: float = 0.5,
-               max_missing: int = 10, min_frames: int = 10) -> list[Track]:
+def track_file(detections: Sequence[tuple[int, list[Detection]]], iou_threshold: float = paper.ASD_TRACK_IOU,
+               max_missing: int = paper.ASD_MAX_MISSING_FRAMES,
+               min_frames: int = paper.ASD_MIN_TRACK_FRAMES) -> list[Track]:
     """Offline: link all detections of a file; keep tracks longer than `min_frames`, ids renumbered 0.."""
     tracker = IouTracker(iou_threshold, max_missing)
     for frame, dets in detections:

@@ -257,7 +257,8 @@ class FakeNaoControl:
         self._motion = motion
 
     def log(self, since) -> str:
-        """JSON list of the calls from number `since` on (0 = all kept)."""
+        """JSON list of the calls from number `since` on (0 = all kept), with their arguments
+        as they came over the wire: angles in radians (`trace` and `pose` are in degrees)."""
         return json.dumps(self._motion._query_log(int(since)))
 
     def count(self) -> int:
