@@ -139,7 +139,7 @@ class AttentionConfig(Section):
     # a frozen listener never is, talking faces with silent audio stay below -2.7.
     # Below this decision score every face counts as silent. Light-ASD's 1 s-window logits
     # are low: with the AVA weights a speaker's 0.5 s mean is mostly -1..+1, a listener's
-    # about -2.2, silence below -2.7 (measured: README, gazed.perception.silence_eval).
+    # about -2.2, silence below -2.7 (measured: README, gazed.bench.silence_eval).
     silence_threshold: float = -1.0
     on_silence: Literal["sample", "hold"] = "sample"    # "sample" is the paper's behaviour
     seed: int | None = None

@@ -139,7 +139,7 @@ def test_streaming_first_tick_is_exact_and_tracks_are_forgotten(fp32, ref):
 
 
 def test_streaming_reuse_encodes_only_new_frames_and_its_deviation_is_bounded(fp32, ref):
-    from gazed.perception.model_bench import reuse_deviation
+    from gazed.bench.asd_model import reuse_deviation
 
     seen = []
 

@@ -222,8 +222,8 @@ def test_the_default_silence_threshold_sits_between_speech_and_silence(clips, mo
     """Attention's decision scores (0.5 s means, live scorer) against the default
     `[attention] silence_threshold`: silence and a frozen face stay below it on every
     tick; the talking face with its own sound is above it on most (face1 pauses)."""
+    from gazed.bench.silence_eval import decision_scores
     from gazed.config import AttentionConfig
-    from gazed.perception.silence_eval import decision_scores
 
     c = clips[name]
     th = AttentionConfig().silence_threshold

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gazed.bench.face_recall import make_test_set, recall_table, roi_recall
 from gazed.errors import GazedError
 from gazed.paths import REPO_ROOT
-from gazed.perception.face_recall import make_test_set, recall_table, roi_recall
 from gazed.perception.faces import Detection, FaceDetector, FaceFinder, iou, nms, tile_grid
 from gazed.perception.media import read_clip
 

@@ -36,7 +36,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
             import torch  # noqa: F401
         except ImportError:
             raise GazedError("the eager comparison needs torch (pip install '.[train]'), or pass --no-eager") from None
-    from gazed.perception.pipeline_bench import bench_ticks
+    from gazed.bench.asd_pipeline import bench_ticks
 
     res = bench_ticks(args.faces, args.ticks, config, eager=not args.no_eager)
     if args.json:

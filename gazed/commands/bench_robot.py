@@ -21,8 +21,8 @@ def main(args: argparse.Namespace, config: Config) -> int:
     import asyncio
     from dataclasses import asdict
 
+    from gazed.bench.robot import FakeRobotProcess, bench_calls, bench_reconnect, bench_tracking, free_port
     from gazed.errors import GazedError
-    from gazed.robot.bench import FakeRobotProcess, bench_calls, bench_reconnect, bench_tracking, free_port
 
     try:
         outages = [float(x) for x in args.outages.split(",") if x.strip()]

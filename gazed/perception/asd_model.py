@@ -27,7 +27,7 @@ embeddings are exact). The reused older embeddings, though, were computed
 with the previous buffer's edges, while the reference pads every buffer with
 zeros at both ends: with a 25-frame buffer and 12-13 new frames an exact reuse
 saves nothing (24 of 25 outputs change), and this approximate one (72 % of the
-work) moves scores by up to ~1-2 logits (`model_bench.reuse_deviation`,
+work) moves scores by up to ~1-2 logits (`gazed.bench.asd_model.reuse_deviation`,
 numbers in models/light_asd/README.md). Hence off by default.
 
 The ONNX graphs come from `gazed export asd` (gazed.perception.export) and

@@ -17,7 +17,7 @@ available for the last 6 frames. The causal substitute (`smooth_causal`) is
 the same median with its window truncated at the newest frame: a frame more
 than 6 frames old gets exactly the offline value, the newest gets the median
 of its last 7 values. Its cost against the offline crop was measured by
-`python -m gazed.perception.crop_eval` (numbers in its docstring and the
+`python -m gazed.bench.crop_eval` (numbers in its docstring and the
 project README).
 """
 

@@ -1,7 +1,7 @@
 """Face detection with MediaPipe BlazeFace (Tasks API, IMAGE mode, model loaded by path).
 
 Why these choices (measured on 640x480 composites of the real clips, see
-`python -m gazed.perception.face_recall` and the numbers below):
+`python -m gazed.bench.face_recall` and the numbers below):
 
 Recall by face width (px, 640x480, 60 faces per size, IoU >= 0.4) and median
 cost (2-core CPU shared with other jobs, so costs are +-30 %):

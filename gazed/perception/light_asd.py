@@ -6,7 +6,7 @@ The module tree mirrors the official checkpoints' `state_dict` names
 `strict=True`. This is the "reference-style" eager model: 3-D convolutions,
 separate BatchNorms, exactly as the spec (docs/light_asd.md) describes. It is
 the parity reference for the ONNX export (`gazed.perception.export`) and the
-eager baseline of the benchmark (`gazed.perception.model_bench`).
+eager baseline of the benchmark (`gazed.bench.asd_model`).
 
 torch is imported here and in the export/bench modules only: the daemon runs
 the exported ONNX model with onnxruntime (`gazed.perception.asd_model`).

@@ -1,6 +1,6 @@
 """Measure face-detection recall and cost by face size, for each detector option.
 
-`python -m gazed.perception.face_recall [--images 20] [--json]`
+`python -m gazed.bench.face_recall [--images 20] [--json]`
 
 The test set is made from the real clips (tests/data/face1.mp4, face4.mp4):
 frames of a clip are downscaled so that the face is S px wide (S = 30..90) and
@@ -165,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gazed.paths import REPO_ROOT, models_dir
     from gazed.perception.media import read_clip
 
-    ap = argparse.ArgumentParser(prog="python -m gazed.perception.face_recall")
+    ap = argparse.ArgumentParser(prog="python -m gazed.bench.face_recall")
     ap.add_argument("--images", type=int, default=20, help="images per face size (3 faces each)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--every-nth-only", action="store_true", help="only the every-n-th-frame part")

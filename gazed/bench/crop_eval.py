@@ -1,6 +1,6 @@
 """What the causal crop smoother costs against the offline one.
 
-`python -m gazed.perception.crop_eval [--weights ava|talkset] [--json]`
+`python -m gazed.bench.crop_eval [--weights ava|talkset] [--json]`
 
 On the real clips (face1, face4) and the two-face scene: faces are detected
 and tracked on every frame, then real-time ticks are replayed (a 1 s buffer
@@ -86,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gazed.perception.asd_model import AsdModel
     from gazed.perception.media import read_clip
 
-    ap = argparse.ArgumentParser(prog="python -m gazed.perception.crop_eval")
+    ap = argparse.ArgumentParser(prog="python -m gazed.bench.crop_eval")
     ap.add_argument("--weights", choices=("ava", "talkset"), default="ava")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)

@@ -1,6 +1,6 @@
 """Where a silence threshold on the decision score separates speaking from not.
 
-`python -m gazed.perception.silence_eval`: the live scorer (real-time ticks)
+`python -m gazed.bench.silence_eval`: the live scorer (real-time ticks)
 on the test clips, each three ways -- the talking face with its own sound,
 the same face with its sound replaced by digital silence, and the face frozen
 (its first frame repeated) with its own sound -- and the distribution of the

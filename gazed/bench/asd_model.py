@@ -264,11 +264,11 @@ def compare_variants(models_dir: str | Path | None = None, weights: str = "ava",
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m gazed.perception.model_bench [--variants] [--faces N] [--ticks K] [--weights W]`."""
+    """`python -m gazed.bench.asd_model [--variants] [--faces N] [--ticks K] [--weights W]`."""
     import argparse
     import json
 
-    p = argparse.ArgumentParser(prog="python -m gazed.perception.model_bench")
+    p = argparse.ArgumentParser(prog="python -m gazed.bench.asd_model")
     p.add_argument("--variants", action="store_true", help="compare the visual-encoder options")
     p.add_argument("--faces", type=int, default=3)
     p.add_argument("--ticks", type=int, default=20)
