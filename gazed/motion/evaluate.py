@@ -292,6 +292,8 @@ def fig_human_likeness(path: Path, sets: dict[str, dict], profiles: dict[str, np
     for ax in axs.ravel():
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    c.set_ylim(top=c.get_ylim()[1] * 1.45)        # head room: the legend sits above the histograms
+    c.legend(fontsize=8, loc="upper right")
     fig.suptitle("Human-likeness: generated trajectories against the human data")
     fig.tight_layout()
     fig.savefig(path)
@@ -383,6 +385,8 @@ def fig_compare(path: Path, entries: list[dict]) -> dict[str, list[str]]:
     for ax in axs.ravel():
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+    c.set_ylim(top=c.get_ylim()[1] * 1.45)        # head room: the legend sits above the histograms
+    c.legend(fontsize=7, loc="upper right")
     how = (" on the same human data" if len(groups) == 1 else
            ", each against its own data (hollow / dashed: the human data, filled / solid: the model)")
     fig.suptitle(f"{len(entries)} models compared{how}; generated = trajectories to the human end points")
