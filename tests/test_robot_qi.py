@@ -398,7 +398,9 @@ def test_one_shot_robot_commands(fake):
     r = cli("look", "30", "-50", "--speed", "0.5", "--url", fake.url)
     assert r.returncode == 0, r.stderr
     assert "clamped" in r.stdout
-    assert fake.head.measured() == pytest.approx((30.0, NAO_HEAD.pitch_range(30.0)[0]), abs=0.6)
+    landed = (30.0, NAO_HEAD.pitch_range(30.0)[0])
+    assert fake.head.measured() == pytest.approx(landed, abs=0.6)
+    assert f"to {landed[0]:+.1f}/{landed[1]:+.1f} degrees" in r.stdout, r.stdout   # reported once landed
     assert calls(fake, "setAngles")[0]["fraction"] == 0.5
     r = cli("check", "--url", f"tcp://127.0.0.1:{free_port()}")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "unreachable" in r.stderr

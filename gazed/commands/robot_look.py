@@ -6,6 +6,9 @@ import argparse
 
 from gazed.config import Config
 
+#: after the move, before the encoders are read for the report
+SETTLE_S = 0.3
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("yaw", type=float, help="HeadYaw in degrees (+ = left)")
@@ -33,6 +36,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
             epoch = robot.pose_epoch
             y0, p0 = await robot.read_joints()
             clamped = await robot.move_to(args.yaw, args.pitch, speed, epoch=epoch)
+            await asyncio.sleep(SETTLE_S)                # move_to returns within 0.5 deg: let it land
             y, p = await robot.read_joints()
         finally:
             await robot.close()
