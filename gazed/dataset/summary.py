@@ -169,7 +169,7 @@ def plot(trajs: list[np.ndarray], summary: dict, out_png: Path, title: str,
 
     ax = axes[1]
     lengths = [len(t) for t in trajs]
-    ax.hist(lengths, bins=np.arange(0, paper.TRAJ_LEN + 6, 5), color="tab:blue")
+    ax.hist(lengths, bins=np.arange(0, paper.TRAJ_LEN + 1, 5), color="tab:blue")   # 60 falls in 55-60
     if not trajs:
         ax.set_ylim(0, 1)
         ax.set_yticks([])
