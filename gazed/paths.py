@@ -33,3 +33,18 @@ def output_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
     if not os.access(p, os.W_OK):
         raise GazedError(f"{flag} {p}: the folder is not writable")
     return p
+
+
+def check_output_file(path: str | os.PathLike, flag: str) -> Path:
+    """Fail early, without creating or truncating anything, when `path` cannot be written."""
+    from gazed.errors import GazedError
+
+    p = Path(path)
+    if p.is_dir():
+        raise GazedError(f"{flag} {p}: is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise GazedError(f"{flag} {p}: folder {parent} does not exist")
+    if not os.access(p if p.exists() else parent, os.W_OK):
+        raise GazedError(f"{flag} {p}: cannot be written (permission denied)")
+    return p

@@ -106,8 +106,8 @@ def test_eval_motion_missing_model_is_one_line(tmp_path, capsys):
     assert rc == 2 and "gazed train motion" in err and len(err.strip().splitlines()) == 1
 
 
-def test_eval_motion_compares_models_on_one_dataset(tmp_path, capsys):
-    """Several --model with one --data (or none): every model against the same human data."""
+def _two_models_and_a_small_dataset(tmp_path):
+    """A copy of the committed model, 30 of the shipped trajectories, and an output folder."""
     import shutil
 
     from gazed.motion import data
@@ -115,7 +115,12 @@ def test_eval_motion_compares_models_on_one_dataset(tmp_path, capsys):
     other = tmp_path / "other_model"
     shutil.copytree(REPO_ROOT / "models" / "motion", other)
     mine = data.save_dataset(tmp_path / "mine.npz", data.load_dataset()[:30])
-    out = tmp_path / "eval"
+    return other, mine, tmp_path / "eval"
+
+
+def test_eval_motion_compares_models_on_one_dataset(tmp_path, capsys):
+    """Several --model with one --data (or none): every model against the same human data."""
+    other, mine, out = _two_models_and_a_small_dataset(tmp_path)
     rc, _, _ = _run(["eval", "motion", "--out", str(out), "--model", str(REPO_ROOT / "models" / "motion"),
                      "--model", str(other), "--data", str(mine), "--grid", "5", "--prior-samples", "5",
                      "--no-figures"], capsys)
@@ -132,14 +137,9 @@ def test_eval_motion_compares_models_on_one_dataset(tmp_path, capsys):
 
 def test_eval_motion_pairs_models_and_datasets_by_position(tmp_path, capsys):
     """As many --model as --data: each model against the dataset at its position."""
-    import shutil
-
     from gazed.motion import data
 
-    other = tmp_path / "other_model"
-    shutil.copytree(REPO_ROOT / "models" / "motion", other)
-    mine = data.save_dataset(tmp_path / "mine.npz", data.load_dataset()[:30])
-    out = tmp_path / "eval"
+    other, mine, out = _two_models_and_a_small_dataset(tmp_path)
     rc, _, err = _run(["eval", "motion", "--out", str(out), "--model", str(REPO_ROOT / "models" / "motion"),
                        "--model", str(other), "--data", str(mine), "--data", str(data.DEFAULT_DATASET),
                        "--grid", "5", "--prior-samples", "5", "--no-figures"], capsys)

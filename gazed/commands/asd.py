@@ -29,30 +29,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _writable(path: str, what: str) -> None:
-    from pathlib import Path
-
-    p = Path(path)
-    if p.is_dir():
-        raise GazedError(f"{what} {p}: is a directory")
-    if not p.parent.exists():
-        raise GazedError(f"{what} {p}: folder {p.parent} does not exist")
-
-
 def main(args: argparse.Namespace, config: Config) -> int:
     import json
     import sys
     from pathlib import Path
 
+    from gazed.paths import check_output_file
     from gazed.perception import media
     from gazed.perception.offline import analyze_file, annotate
 
     video = Path(args.video).resolve()
-    _writable(args.json, "--json")
+    check_output_file(args.json, "--json")
     if Path(args.json).resolve() == video:
         raise GazedError("--json must not overwrite the input video")
     if args.annotate:
-        _writable(args.annotate, "--annotate")
+        check_output_file(args.annotate, "--annotate")
         if Path(args.annotate).resolve() == video:
             raise GazedError("--annotate must not overwrite the input video")
         if Path(args.annotate).resolve() == Path(args.json).resolve():

@@ -126,7 +126,7 @@ def _per_dataset(out, datas: list[str], models: list[str], config: Config) -> li
     from pathlib import Path
 
     from gazed.commands import train_motion as tm
-    from gazed.motion.evaluate import EvalCase
+    from gazed.motion.evaluate import EvalCase, unique_name
     from gazed.motion.generator import MotionGenerator, models_trained_on
     from gazed.paths import models_dir
 
@@ -156,9 +156,7 @@ def _per_dataset(out, datas: list[str], models: list[str], config: Config) -> li
             continue
         s = sets[i]
         if s["sha"] not in todo:
-            stem, k = s["path"].stem, 2
-            while stem in taken:
-                stem, k = f"{s['path'].stem}_{k}", k + 1
+            stem = unique_name(s["path"].stem, taken)
             taken.add(stem)
             todo[s["sha"]] = {"index": i, "folder": out / "models" / stem}
         pl["folder"] = todo[s["sha"]]["folder"]

@@ -7,11 +7,11 @@ exit, so a run that is stopped by a signal still leaves a complete file.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any, TextIO
 
 from gazed.errors import GazedError
+from gazed.paths import check_output_file
 
 
 class Recorder:
@@ -23,16 +23,8 @@ class Recorder:
 
     def check(self) -> None:
         """Fail early, without touching an existing file, if the record cannot be written."""
-        if self.path is None:
-            return
-        p = self.path
-        if p.is_dir():
-            raise GazedError(f"--record {p}: is a directory")
-        parent = p.parent if str(p.parent) else Path(".")
-        if not parent.is_dir():
-            raise GazedError(f"--record {p}: folder {parent} does not exist")
-        if not os.access(p if p.exists() else parent, os.W_OK):
-            raise GazedError(f"--record {p}: cannot be written (permission denied)")
+        if self.path is not None:
+            check_output_file(self.path, "--record")
 
     def open(self) -> None:
         if self.path is None:

@@ -247,6 +247,18 @@ def fig_reconstructions(path_pos: Path, path_vel: Path, x: np.ndarray, rec: np.n
     plt.close(fig)
 
 
+#: bins of the end-time asynchrony (s) and smoothness (SPARC) histograms
+ASYNC_BINS = np.linspace(-1, 1, 41)
+SPARC_BINS = np.linspace(-2.2, -1.2, 41)
+
+def unique_name(base: str, taken, pattern: str = "{}_{}") -> str:
+    """`base`, or `pattern` of it and 2, 3, ... : the first not in `taken`."""
+    name, k = base, 2
+    while name in taken:
+        name, k = pattern.format(base, k), k + 1
+    return name
+
+
 def _step_hist(ax, values: np.ndarray, bins: np.ndarray, col: str, ls: str, label: str) -> None:
     """A density step histogram; values outside the bins (or none at all) give
     an empty line in the legend rather than a division by zero."""
@@ -268,10 +280,10 @@ def fig_human_likeness(path: Path, sets: dict[str, dict], profiles: dict[str, np
         a.scatter(tab["amplitude_deg"], tab["peak_speed_dps"], s=ms, color=col, alpha=0.6, label=label)
         b.scatter(tab["amplitude_deg"], tab["duration_s"], s=ms, color=col, alpha=0.6, label=label)
         asy = tab["end_asynchrony_s"][np.isfinite(tab["end_asynchrony_s"])]
-        _step_hist(c, asy, np.linspace(-1, 1, 41), col, "-",
+        _step_hist(c, asy, ASYNC_BINS, col, "-",
                    f"{label} (median {np.median(asy) if len(asy) else np.nan:+.2f} s)")
         sp = tab["sparc"][np.isfinite(tab["sparc"])]
-        _step_hist(d, sp, np.linspace(-2.2, -1.2, 41), col, "-",
+        _step_hist(d, sp, SPARC_BINS, col, "-",
                    f"{label} (median {np.median(sp) if len(sp) else np.nan:.2f})")
         tp = tab["time_to_peak"][np.isfinite(tab["time_to_peak"])]
         _step_hist(e, tp, np.linspace(0, 1, 21), col, "-", label)
@@ -343,10 +355,10 @@ def fig_compare(path: Path, entries: list[dict]) -> dict[str, list[str]]:
         a.scatter(tab["amplitude_deg"], tab["peak_speed_dps"], alpha=0.6, label=label, **pts)
         b.scatter(tab["amplitude_deg"], tab["duration_s"], alpha=0.6, label=label, **pts)
         asy = tab["end_asynchrony_s"][np.isfinite(tab["end_asynchrony_s"])]
-        _step_hist(c, asy, np.linspace(-1, 1, 41), col, ls,
+        _step_hist(c, asy, ASYNC_BINS, col, ls,
                    f"{label} (median {np.median(asy) if len(asy) else np.nan:+.2f} s)")
         sp = tab["sparc"][np.isfinite(tab["sparc"])]
-        _step_hist(d, sp, np.linspace(-2.2, -1.2, 41), col, ls,
+        _step_hist(d, sp, SPARC_BINS, col, ls,
                    f"{label} (median {np.median(sp) if len(sp) else np.nan:.2f})")
         if len(prof):
             u = np.linspace(0, 1, prof.shape[1])
@@ -502,20 +514,13 @@ def run_cases(out_dir: str | os.PathLike, cases: list[EvalCase], *, min_frames: 
     entries = []
     used_folders: set[str] = set()
     for case in cases:
-        label = case.label
-        k = 2
-        while label in results:
-            label = f"{case.label} ({k})"
-            k += 1
+        label = unique_name(case.label, results, "{} ({})")
         res = evaluate_model(case.gen, case.human, case.fps, min_frames=min_frames, n_prior=n_prior,
                              grid_n=grid_n, seed=seed)
         if len(cases) == 1:
             sub = out
         else:
-            base = _slug(case.folder or label)
-            name, k = base, 2
-            while name in used_folders:
-                name, k = f"{base}_{k}", k + 1
+            name = unique_name(_slug(case.folder or label), used_folders)
             used_folders.add(name)
             sub = out / name
         if figures:
