@@ -57,6 +57,7 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("robot", "look"), "robot_look", "turn the robot's head to (yaw, pitch) degrees"),
     (("robot", "latency"), "robot_latency", "measure the head camera's latency from a known head move"),
     (("report",), "report", "plot a --record file"),
+    (("sim",), "sim", "run the daemon on a simulated clock over a room or a file (as fast as it computes)"),
     (("dataset", "import"), "dataset_import", "import head motion from a GoPro recording"),
     (("dataset", "show"), "dataset_show", "plot and check a head-motion dataset"),
 ]

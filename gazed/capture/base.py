@@ -11,11 +11,12 @@ from __future__ import annotations
 import abc
 import asyncio
 import threading
-import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Protocol
 
 from gazed.aio import in_daemon_thread, post
+from gazed.clock import MONOTONIC, Clock, sleep_until
 from gazed.frames import AudioChunk, VideoFrame
 
 
@@ -48,6 +49,7 @@ class Source(abc.ABC):
 
     def __init__(self) -> None:
         self.stats = CaptureStats()
+        self.clock: Clock = MONOTONIC   # the daemon's clock (`gazed.clock`)
 
     @abc.abstractmethod
     def open(self) -> None: ...
@@ -68,7 +70,7 @@ class Source(abc.ABC):
 
     def now(self) -> float:
         """The current instant on this source's time line."""
-        return time.monotonic()
+        return self.clock()
 
     def status(self) -> dict[str, Any]:
         return {"kind": self.kind, **asdict(self.stats)}
@@ -87,12 +89,15 @@ class ThreadedSource(Source):
         self._stopping = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._sink: Sink | None = None
+        self._on_loop = False               # producing on the loop's thread (`PacedSource` on simulated time)
 
     @abc.abstractmethod
     def _produce(self) -> None: ...
 
     def _call(self, fn: Callable[[Any], None], item: Any) -> None:
-        if not post(self._loop, fn, item):  # type: ignore[arg-type]
+        if self._on_loop:
+            fn(item)                        # (a paced source on simulated time: already on the loop)
+        elif not post(self._loop, fn, item):  # type: ignore[arg-type]
             self._stopping.set()            # the loop is closed: we are shutting down
 
     def emit_frame(self, frame: VideoFrame) -> None:
@@ -122,3 +127,81 @@ class ThreadedSource(Source):
 
     def rearm(self) -> None:
         self._stopping.clear()
+
+
+class PacedSource(ThreadedSource):
+    """A source that plays a time line of its own (a file, a simulated room).
+
+    `_steps()` produces its frames and blocks with `emit_frame`/`emit_audio`
+    and yields each instant of its time line that it must wait for before the
+    next. In real time a thread drives it, sleeping on the clock; on a
+    simulated clock (`use_clock(clock, simulated=True)`) the loop drives it
+    with `asyncio.sleep`, so the same code produces the same items at the
+    same instants, with no thread. Its time line starts (`_start_clock`) when
+    the first item is ready.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._t0: float | None = None     # clock() at the time line's 0
+        self.speed = 1.0
+        self.simulated = False
+
+    def use_clock(self, clock: Clock, *, simulated: bool = False) -> None:
+        """Read `clock`; `simulated`: it is the loop's simulated time, so produce on the loop."""
+        self.clock, self.simulated = clock, simulated
+
+    @abc.abstractmethod
+    def _steps(self) -> Iterator[float]: ...
+
+    @property
+    def started(self) -> bool:
+        """Has the time line started?"""
+        return self._t0 is not None
+
+    def now(self) -> float:
+        """Time on the source's own line now (0 before it starts)."""
+        return 0.0 if self._t0 is None else (self.clock() - self._t0) * self.speed
+
+    def _start_clock(self) -> None:
+        if self._t0 is None:
+            self._t0 = self.clock()
+
+    def _due(self, t: float) -> float:
+        """`clock()` at time-line instant `t`."""
+        return self._t0 + t / self.speed  # type: ignore[operator]
+
+    def rearm(self) -> None:
+        super().rearm()
+        self._t0 = None
+
+    def _produce(self) -> None:
+        steps = self._steps()
+        try:
+            for t in steps:
+                delay = self._due(t) - self.clock()
+                if (delay > 0 and self._stopping.wait(delay)) or self._stopping.is_set():
+                    return
+        finally:
+            steps.close()
+
+    async def run(self, sink: Sink) -> None:
+        if not self.simulated:
+            return await super().run(sink)
+        self._loop, self._sink, self._on_loop = asyncio.get_running_loop(), sink, True
+        self.stats.state = "running"
+        steps = self._steps()
+        try:
+            for t in steps:
+                await sleep_until(self.clock, self._due(t))
+                if self._stopping.is_set():
+                    break
+        except asyncio.CancelledError:
+            raise
+        except BaseException as err:
+            self.stats.state, self.stats.error = "failed", f"{type(err).__name__}: {err}"
+            raise
+        finally:
+            steps.close()
+            self._stopping.set()
+        self.stats.state = "ended"

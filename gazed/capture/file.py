@@ -13,27 +13,32 @@ set, maps each image before it is handed over (`head_view.HeadView`: the file
 seen through the simulated head). `loop` plays the file again and again, the
 media clock running on (pass n is shifted by n times its length), for soak
 runs of the whole daemon.
+
+On a simulated clock (`gazed sim`) the same steps run on the loop and the
+frames are decoded inline (`PacedSource`); in real time a decoder thread reads
+ahead of a pacing thread. Every hand-off between the two ends on `stop()`: the
+pacing thread never waits on a decoder that has returned.
 """
 
 from __future__ import annotations
 
 import queue
 import threading
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 
-from gazed.capture.base import ThreadedSource
+from gazed.capture.base import PacedSource
 from gazed.frames import AudioChunk, VideoFrame
 
 READ_AHEAD = 8        # frames decoded ahead of the clock
 LATE_FRAMES = 3.0     # a frame later than this many periods is dropped, as a camera would
+HANDOFF_POLL_S = 0.1  # how often a blocked hand-off between the two threads looks at `stop()`
 _END = object()
 
 
-class FileSource(ThreadedSource):
+class FileSource(PacedSource):
     kind = "file"
     live = False
 
@@ -48,7 +53,6 @@ class FileSource(ThreadedSource):
         self.passes = 0                   # passes completed (looping)
         self.transform: Callable[[np.ndarray], np.ndarray] | None = None   # e.g. head_view.HeadView
         self.info = None
-        self._wall0: float | None = None
         self.ended_at: float | None = None
 
     def open(self) -> None:
@@ -75,46 +79,71 @@ class FileSource(ThreadedSource):
     def duration(self) -> float:
         return self.info.duration if self.info else 0.0
 
-    @property
-    def started(self) -> bool:
-        """Has playback (and so the media clock) started?"""
-        return self._wall0 is not None
-
-    def now(self) -> float:
-        """Media time now (0 before playback starts)."""
-        if self._wall0 is None:
-            return 0.0
-        return (time.monotonic() - self._wall0) * self.speed
-
-    def _sleep_until(self, media_t: float) -> bool:
-        """Wait for media time `media_t`; False if asked to stop meanwhile."""
-        delay = self._wall0 + media_t / self.speed - time.monotonic()
-        if delay > 0:
-            return not self._stopping.wait(delay)
-        return not self._stopping.is_set()
-
+    # ---- decoding ------------------------------------------------------------------------
     def _decode_ahead(self, out: "queue.Queue") -> None:
-        """Decode frames into `out` a few ahead of the clock (absorbs decoder bursts)."""
+        """(decoder thread) Frames into `out` a few ahead of the clock (absorbs decoder bursts);
+        then the end marker, or the error. Returns on `stop()`."""
         from gazed.perception import media
 
         frames = media.iter_video(self.path)
+        last: object = _END
         try:
             for frame in frames:
-                while not self._stopping.is_set():
-                    try:
-                        out.put(frame, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if self._stopping.is_set():
+                if not self._hand_over(out, frame):
                     return
-            out.put(_END)
         except BaseException as err:  # noqa: BLE001 - handed to the pacing thread
-            out.put(err)
+            last = err
         finally:
             frames.close()
+        self._hand_over(out, last)
 
-    def _produce(self) -> None:
+    def _hand_over(self, out: "queue.Queue", item: object) -> bool:
+        """Put `item` into `out`, waiting while it is full; False once asked to stop."""
+        while not self._stopping.is_set():
+            try:
+                out.put(item, timeout=HANDOFF_POLL_S)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _read_ahead(self) -> Iterator:
+        """(pacing thread) The decoded frames, from a decoder thread of their own; ends on
+        `stop()` or once the decoder has gone, whether or not it said so."""
+        ahead: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
+        decoder = threading.Thread(target=self._decode_ahead, args=(ahead,), name="gazed-file-decode", daemon=True)
+        decoder.start()
+        try:
+            while True:
+                try:
+                    item = ahead.get(timeout=HANDOFF_POLL_S)
+                except queue.Empty:
+                    if self._stopping.is_set() or not decoder.is_alive() and ahead.empty():
+                        return
+                    continue
+                if item is _END:
+                    return
+                if isinstance(item, BaseException):
+                    raise item
+                yield item
+        finally:
+            if self._stopping.is_set():
+                decoder.join(HANDOFF_POLL_S * 2)   # it sees the stop at its next hand-off
+
+    def _frames(self) -> Iterator:
+        if self.simulated:            # on the loop: decode as the time line reaches each frame
+            from gazed.perception import media
+
+            frames = media.iter_video(self.path)
+            try:
+                yield from frames
+            finally:
+                frames.close()
+        else:
+            yield from self._read_ahead()
+
+    # ---- the time line ---------------------------------------------------------------------
+    def _steps(self) -> Iterator[float]:
         from gazed.perception import media
 
         audio = media.read_audio(self.path, self.rate)
@@ -125,22 +154,19 @@ class FileSource(ThreadedSource):
             length = len(audio) / self.rate
         offset = 0.0
         try:
-            while self._play_pass(audio, period, offset) and self.loop:
+            while True:
+                yield from self._play_pass(audio, period, offset)
+                if not self.loop or self._stopping.is_set():
+                    break
                 offset += length
                 self.passes += 1
         finally:
             self._stopping.set()           # the decoder too
             self.ended_at = self.now()
 
-    def _play_pass(self, audio: np.ndarray, period: float, offset: float) -> bool:
-        """Play the file once, its media times shifted by `offset`; False if asked to stop."""
-        ahead: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
-        decoder = threading.Thread(target=self._decode_ahead, args=(ahead,), name="gazed-file-decode", daemon=True)
-        decoder.start()
-        first = ahead.get()                # start the clock once the first frame is there
+    def _play_pass(self, audio: np.ndarray, period: float, offset: float) -> Iterator[float]:
+        """Play the file once, its media times shifted by `offset` (yields the instants it waits for)."""
         sent = 0                           # audio samples of this pass handed over
-        if self._wall0 is None:
-            self._wall0 = time.monotonic()
 
         def audio_until(t: float) -> None:
             nonlocal sent
@@ -148,28 +174,28 @@ class FileSource(ThreadedSource):
                 self.emit_audio(AudioChunk(offset + sent / self.rate, audio[sent:sent + self.block], self.rate))
                 sent += self.block
 
-        item = first
-        while item is not _END:
-            if isinstance(item, BaseException):
-                raise item
-            frame = item
-            t = offset + frame.t
-            # The audio recorded up to this frame, then the frame itself.
-            if not self._sleep_until(t):
-                return False
-            audio_until(self.now())
-            if self.now() - t > LATE_FRAMES * period:   # a camera would have dropped it
-                self.stats.frames_dropped += 1
-            else:
-                image = frame.image if self.transform is None else self.transform(frame.image)
-                self.emit_frame(VideoFrame(t, image, frame.index))
-            item = ahead.get()
+        frames = self._frames()
+        try:
+            for frame in frames:
+                self._start_clock()        # the clock starts once the first frame is there
+                t = offset + frame.t
+                # The audio recorded up to this frame, then the frame itself.
+                yield t
+                audio_until(self.now())
+                if self.now() - t > LATE_FRAMES * period:   # a camera would have dropped it
+                    self.stats.frames_dropped += 1
+                else:
+                    image = frame.image if self.transform is None else self.transform(frame.image)
+                    self.emit_frame(VideoFrame(t, image, frame.index))
+        finally:
+            frames.close()
+        if self._stopping.is_set():
+            return
         # The tail of the sound track, then the end of the pass.
+        self._start_clock()
         end = len(audio) / self.rate
         while sent < len(audio):
-            if not self._sleep_until(offset + min((sent + self.block) / self.rate, end)):
-                return False
+            yield offset + min((sent + self.block) / self.rate, end)
             n = min(self.block, len(audio) - sent)
             self.emit_audio(AudioChunk(offset + sent / self.rate, audio[sent:sent + n], self.rate))
             sent += n
-        return True

@@ -78,13 +78,14 @@ def _sources(args: argparse.Namespace, config: Config, robot=None):
         return open_file(demo, config, loop=loop), f"demo scene {demo.name}{looped}", True
 
 
-def make_scorer_factory(config: Config):
-    """A function that builds the scorer (called on the scoring worker thread)."""
+def make_scorer_factory(config: Config, meter=None):
+    """A function that builds the scorer (called on the scoring worker thread); `meter`:
+    a simulated run's cost profile (`gazed.sim.CostProfile.charge`)."""
 
     def make():
         from gazed.perception.scorer import SpeakerScorer
 
-        return SpeakerScorer.from_config(config)
+        return SpeakerScorer.from_config(config, meter=meter)
 
     return make
 
@@ -129,8 +130,10 @@ def direction_source(config: Config, sources, robot=None):
     return array
 
 
-def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | None = None):
-    """Check the inputs (cheap ones first) and wire the daemon; the caller runs it."""
+def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | None = None, sim=None):
+    """Check the inputs (cheap ones first) and wire the daemon; the caller runs it. `sim`
+    (`gazed.sim.Simulation`): the same daemon on a simulated clock, the in-process head,
+    and the scorer's cost charged to the clock."""
     from gazed import robot as robots
     from gazed.cli import signals_deferred
     from gazed.daemon.app import Daemon, check_config
@@ -176,6 +179,8 @@ def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | 
             robot = robots.create(config, dry_run=args.dry_run)   # before the sources: they may share its session
             sources, label, is_file = _sources(args, config, robot)
             listeners = []
+        if sim is not None:
+            _on_simulated_clock(sim, sources)
         if config.camera.virtual_head and is_file and world is None:
             from gazed.capture.head_view import HeadView
 
@@ -193,12 +198,18 @@ def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | 
         generator = load_generator(config)
         if robot is None:
             robot = robots.create(config, dry_run=args.dry_run)
+        directions = direction_source(config, sources, robot)
+        extra = {}
+        if sim is not None:
+            robot.use_clock(sim.clock)                     # (sim: always the in-process head)
+            if directions is not None:
+                directions.clock, directions.inline = sim.clock, True
+            extra = {"clock": sim.clock, "pool": sim.make_worker()}
         daemon = Daemon(config, sources=sources, robot=robot,
-                        make_scorer=make_scorer_factory(config), generator=generator,
-                        recorder=recorder, mount=mount, health_socket=socket_path,
+                        make_scorer=make_scorer_factory(config, None if sim is None else sim.meter),
+                        generator=generator, recorder=recorder, mount=mount, health_socket=socket_path,
                         duration=args.duration, source_label=label, pose_listeners=listeners,
-                        directions=direction_source(config, sources, robot),
-                        make_generator=functools.partial(load_vae, config))
+                        directions=directions, make_generator=functools.partial(load_vae, config), **extra)
         if listen:
             from gazed.web.server import WebConsole
 
@@ -214,6 +225,16 @@ def build_daemon(args: argparse.Namespace, config: Config, health_socket: str | 
         with signals_deferred():          # the discard is not cut short; the error propagates
             recorder.discard_if_empty()
             raise
+
+
+def _on_simulated_clock(sim, sources) -> None:
+    """Every source on the simulation's clock, producing on the loop (a live device cannot be)."""
+    from gazed.capture.base import PacedSource
+
+    for s in sources:
+        if not isinstance(s, PacedSource):
+            raise GazedError(f"gazed sim replays a file or a room; the {s.kind} source runs only in real time")
+        s.use_clock(sim.clock, simulated=True)
 
 
 def main(args: argparse.Namespace, config: Config) -> int:

@@ -40,7 +40,6 @@ import contextlib
 import dataclasses
 import functools
 import signal
-import time
 from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
@@ -51,6 +50,7 @@ from gazed.attention.policy import Evidence, Heading, Voice, make_policy
 from gazed.buffer import RingBuffer
 from gazed.capture.base import Source
 from gazed.capture.supervisor import supervise
+from gazed.clock import MONOTONIC, Clock
 from gazed.config import Config
 from gazed.daemon import events as ev
 from gazed.daemon import procinfo, sdnotify
@@ -120,9 +120,11 @@ class Daemon:
                  duration: float | None = None, source_label: str = "",
                  pose_listeners: Sequence[Callable[[float, float], None]] = (),
                  observers: Sequence[Observer] = (), directions: DirectionSource | None = None,
-                 make_generator: Callable[[], Generator] | None = None) -> None:
+                 make_generator: Callable[[], Generator] | None = None, clock: Clock = MONOTONIC,
+                 pool: WorkerThread | None = None) -> None:
         check_config(config)
         self.config = config
+        self.clock = clock                        # every part's one clock (`gazed.clock`): the loop's time
         self._sources = sources
         self.robot = robot
         self.make_scorer = make_scorer
@@ -138,19 +140,19 @@ class Daemon:
                                                   min_confidence=config.hearing.min_confidence)
         self.people = PeopleMap.from_config(config.attention, config.camera.hfov_deg)
         self.appearance = ColourHistogram()
-        self.hearing = Hearing.from_config(config.hearing, config.audio.rate, directions)
+        self.hearing = Hearing(config.hearing, config.audio.rate, directions, clock=clock)
         # more listeners of what the camera and microphone give (the web console, --record-media),
         # called on the loop as each frame / chunk arrives; and services started and closed with
         # the daemon (`start()` / `close()` coroutines: the web console's server)
         self.frame_listeners: list[Callable[[VideoFrame], None]] = []
         self.audio_listeners: list[Callable[[AudioChunk], None]] = []
         self._ears = _Ears(self)
-        self.pool = WorkerThread("gazed-score")
+        self.pool = pool if pool is not None else WorkerThread("gazed-score")   # (gazed.sim: on the clock)
         self.scorer: Scorer | None = None
         self._file = next((s for s in sources if not s.live), None)
-        self.t_start = time.monotonic()
+        self.t_start = clock()
 
-        self.telemetry = Telemetry(config, robot=robot, sources=sources, buffer=self.buffer,
+        self.telemetry = Telemetry(config, robot=robot, sources=sources, buffer=self.buffer, clock=clock,
                                    source_label=self.source_label, moving=self._moving, t_start=self.t_start,
                                    hearing=self.hearing, people=self._people_view)
         self.observers = Observers([self.telemetry, RecordWriter(recorder), ConsoleLog(self.telemetry), *observers])
@@ -196,7 +198,7 @@ class Daemon:
     # ---- time lines ------------------------------------------------------------
     def now(self) -> float:
         """Now on the record's time line: media time for a file, else time since start."""
-        return self._file.now() if self._file is not None else time.monotonic() - self.t_start
+        return self._file.now() if self._file is not None else self.clock() - self.t_start
 
     def to_record_t(self, t_source: float) -> float:
         return t_source if self._file is not None else t_source - self.t_start
@@ -302,20 +304,19 @@ class Daemon:
 
     async def _drain(self) -> None:
         """Let the last scoring and the current move finish (bounded)."""
-        deadline = time.monotonic() + DRAIN_S
-        while time.monotonic() < deadline and (self.in_flight or self._moving()):
+        deadline = self.clock() + DRAIN_S
+        while self.clock() < deadline and (self.in_flight or self._moving()):
             await asyncio.sleep(0.05)
 
     # ---- scoring -----------------------------------------------------------------
     async def _score_loop(self, scorer_ready: asyncio.Future) -> None:
-        loop = asyncio.get_running_loop()
         self.scorer = await scorer_ready
         self._announce()
         while not self.buffer.is_full():
             await asyncio.sleep(0.01)
         interval = self.config.asd.interval_s
         self._emit(ev.Ticking())
-        next_t = loop.time()
+        next_t = self.clock()
         while not self._stop.is_set() and not (self._file is not None and self._file.stats.state == "ended"):
             # busy, or just done with its done-callback (`_score_done`) about to score the
             # waiting tick: either way the worker is spoken for
@@ -328,19 +329,19 @@ class Daemon:
             else:
                 self._start_scoring()
             next_t += interval
-            late = loop.time() - next_t
+            late = self.clock() - next_t
             if late > interval / 2:     # the loop itself stalled: the ticks it missed are drops too
                 missed = int(late // interval) + 1
                 self._emit(ev.Tick("missed", missed))
                 next_t += missed * interval
-            await asyncio.sleep(max(0.0, next_t - loop.time()))
+            await asyncio.sleep(max(0.0, next_t - self.clock()))
 
     def _start_scoring(self) -> None:
         """Score the buffer as it is now on the worker (the caller knows it is free)."""
         if self._input_stale():
             self._emit(ev.Tick("stale"))      # the camera is gone: decide nothing on old frames
             return
-        self._in_flight_since = time.monotonic()
+        self._in_flight_since = self.clock()
         self.in_flight += 1
         task = asyncio.create_task(self._score(self._snapshot()), name="score-one")
         self._scoring.add(task)
@@ -364,7 +365,7 @@ class Daemon:
         newest = self.buffer.newest_t
         if newest is None:
             return True
-        now = self._file.now() if self._file is not None else time.monotonic()
+        now = self._file.now() if self._file is not None else self.clock()
         return now - newest > STALE_S
 
     def _snapshot(self) -> Snapshot:
@@ -378,7 +379,7 @@ class Daemon:
         return dataclasses.replace(snap, poses=poses)
 
     async def _score(self, snap: Snapshot) -> None:
-        t0 = time.monotonic()
+        t0 = self.clock()
         scorer = self.scorer
         try:
             assert scorer is not None             # (ticks start once it is loaded)
@@ -397,7 +398,7 @@ class Daemon:
         pose = self.pose_at(exposed) or (0.0, 0.0)
         self._see(faces, snap, (w, h), pose, snapshot_t, exposed)
         choice = self.policy.choose(self._evidence(scored=True))
-        latency = time.monotonic() - t0
+        latency = self.clock() - t0
         n = self.attention.score_frames
         t = self.now()
         self._emit(ev.Scored(t, snapshot_t, tuple(faces), tuple(decision_score(f, n) for f in faces),
@@ -490,10 +491,10 @@ class Daemon:
             self._emit(ev.ScoreError("deciding", err))
 
     def _first_scored(self) -> None:
-        age = procinfo.process_age()
+        age = procinfo.process_age() if self.clock is MONOTONIC else None   # (simulated: since start)
         self._ready = True
         sdnotify.notify("READY=1\nSTATUS=scoring")
-        self._emit(ev.Ready(age if age is not None else time.monotonic() - self.t_start))
+        self._emit(ev.Ready(age if age is not None else self.clock() - self.t_start))
 
     # ---- attention -> motion -------------------------------------------------------
     def _decide(self, t: float, choice: Choice | None, faces: Sequence[FaceScore], scored: bool = True) -> None:
@@ -586,8 +587,8 @@ class Daemon:
             asyncio.get_running_loop().call_soon(self._attend)     # what was skipped meanwhile, now
 
     async def _settle(self, yaw: float, pitch: float) -> None:
-        deadline = time.monotonic() + SETTLE_MAX_S
-        while time.monotonic() < deadline:
+        deadline = self.clock() + SETTLE_MAX_S
+        while self.clock() < deadline:
             y, p = await self.robot.read_joints()
             if abs(y - yaw) <= SETTLE_TOL_DEG and abs(p - pitch) <= SETTLE_TOL_DEG:
                 return
@@ -595,16 +596,15 @@ class Daemon:
 
     # ---- joints, status, watchdog ----------------------------------------------------
     async def _joints_loop(self) -> None:
-        loop = asyncio.get_running_loop()
         period = 1.0 / JOINTS_HZ
-        next_t = loop.time()
+        next_t = self.clock()
         while True:
             await self._sample_joints_once()
             next_t += period
-            if next_t < loop.time():
-                next_t = loop.time()
-            await asyncio.sleep(next_t - loop.time())
-            self._emit(ev.LoopLag(max(0.0, loop.time() - next_t)))  # how late the loop woke
+            if next_t < self.clock():
+                next_t = self.clock()
+            await asyncio.sleep(next_t - self.clock())
+            self._emit(ev.LoopLag(max(0.0, self.clock() - next_t)))  # how late the loop woke
 
     def _record_pose(self, y: float, p: float) -> None:
         self.head = (y, p)
@@ -638,10 +638,10 @@ class Daemon:
         scored then, the daemon is degraded and reopening it, and says so."""
         while True:
             since = self._in_flight_since
-            if since is None or time.monotonic() - since < WATCHDOG_STALL_S:
+            if since is None or self.clock() - since < WATCHDOG_STALL_S:
                 sdnotify.notify("WATCHDOG=1")
             else:
-                self._emit(ev.WatchdogWithheld(time.monotonic() - since))
+                self._emit(ev.WatchdogWithheld(self.clock() - since))
             await asyncio.sleep(interval)
 
     # ---- shutdown --------------------------------------------------------------------
@@ -651,13 +651,13 @@ class Daemon:
         if it still is after the budget, `clean_exit` says so and the process exits hard."""
         self.pool.shutdown(wait=False, cancel_futures=True)  # no new work; queued work dropped ...
         close = self.scorer.close if self.scorer is not None else None
-        deadline = time.monotonic() + budget_s
-        while self.pool.busy and time.monotonic() < deadline:
+        deadline = self.clock() + budget_s
+        while self.pool.busy and self.clock() < deadline:
             await asyncio.sleep(0.01)
         if close is not None and not self.pool.busy:
             with contextlib.suppress(Exception):
                 close()                                   # ... the worker is idle: safe here
-        while self.pool.alive() and time.monotonic() < deadline:
+        while self.pool.alive() and self.clock() < deadline:
             await asyncio.sleep(0.01)
 
     @property
@@ -666,7 +666,7 @@ class Daemon:
         return not self.pool.alive()
 
     async def _shutdown(self) -> None:
-        t0 = time.monotonic()
+        t0 = self.clock()
         sdnotify.notify("STOPPING=1")
         for s in self.sources:
             s.stop()
@@ -690,7 +690,7 @@ class Daemon:
         await self.health.close()
         self._emit(ev.Stopped())                   # the record is closed
         await self._stop_worker()
-        self._emit(ev.Finished(time.monotonic() - t0))   # the summary line
+        self._emit(ev.Finished(self.clock() - t0))   # the summary line
         await self.observers.aclose()
 
 

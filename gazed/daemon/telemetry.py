@@ -85,6 +85,7 @@ class Telemetry(Observer):
         self.stays = 0
         self.clamped = 0
         self.peak_rss = 0.0
+        self.ticking_since: float | None = None   # clock() when the ticks began
 
     # ---- events ------------------------------------------------------------------
     def on_started(self, e: ev.Started) -> None:
@@ -92,6 +93,7 @@ class Telemetry(Observer):
 
     def on_ticking(self, e: ev.Ticking) -> None:
         self.cpu_steady = procinfo.CpuMeter()
+        self.ticking_since = self.clock()
 
     def on_ready(self, e: ev.Ready) -> None:
         self.first_score_s = e.first_score_s
@@ -161,7 +163,7 @@ class Telemetry(Observer):
         return _ms(self.scores.percentile(self.clock(), q))
 
     def _score_since(self) -> float | None:
-        return None if self.cpu_steady is None else self.cpu_steady.t0
+        return self.ticking_since
 
     def input_lost(self) -> bool:
         """A live source is failed or reopening (slow scoring is then not the CPU's fault)."""
@@ -186,7 +188,7 @@ class Telemetry(Observer):
         if self.first_score_s is not None and self.scores.last_t is not None and not self.stop_requested:
             since = now - self.scores.last_t
             want = 1.0 / self.config.asd.interval_s
-            steady = self.cpu_steady is not None and now - self.cpu_steady.t0 >= self.scores.window_s
+            steady = self.ticking_since is not None and now - self.ticking_since >= self.scores.window_s
             rate = self.scores.rate(now)
             if since > max(QUIET_S, 6 * self.config.asd.interval_s):
                 reasons.append(f"scoring: nothing scored for {since:.1f} s")
@@ -269,8 +271,8 @@ class Telemetry(Observer):
         return {
             "ran_s": round(now - self.t_start, 2),
             "scored": self.scores.total,
-            "scoring_rate_hz": round(self.scores.total / max(now - self.cpu_steady.t0, 1e-6), 2)
-            if self.cpu_steady else 0.0,
+            "scoring_rate_hz": round(self.scores.total / max(now - self.ticking_since, 1e-6), 2)
+            if self.ticking_since is not None else 0.0,
             "dropped_snapshots": self.dropped,
             "late_ticks": self.late,
             "latency_ms_p50": _percentile_ms(lat, 50),

@@ -107,6 +107,7 @@ class ArrayDirections:
         self.min_level_dbfs = min_level_dbfs
         self.frame: Frame = frame           # "head": the array turns with the head; "robot": it stands still
         self.clock = clock
+        self.inline = False                 # estimate in `feed`, on the caller's thread (simulated time)
         self._blocks: deque[tuple[float, np.ndarray, int]] = deque()
         self._lock = threading.Lock()
         self._wake = threading.Event()
@@ -135,14 +136,19 @@ class ArrayDirections:
                 self._blocks.popleft()
         self.blocks += 1
         self.last_block = self.clock()
-        self._wake.set()
+        if self.inline:
+            if self._deliver is not None:
+                self._guarded_step()
+        else:
+            self._wake.set()
 
     # ---- DirectionSource ---------------------------------------------------------------------
     def start(self, deliver: Callable[[Direction], None]) -> None:
         self._deliver = deliver
         self._stopping.clear()
-        self._thread = threading.Thread(target=self._run, name="gazed-doa", daemon=True)
-        self._thread.start()
+        if not self.inline:
+            self._thread = threading.Thread(target=self._run, name="gazed-doa", daemon=True)
+            self._thread.start()
 
     def stop(self) -> None:
         self._stopping.set()
@@ -168,11 +174,14 @@ class ArrayDirections:
             self._wake.clear()
             if self._stopping.is_set():
                 return
-            try:
-                self._step()
-            except Exception as err:  # a bug or a bad block: say so, keep going
-                self.error = f"direction of arrival failed: {type(err).__name__}: {err}"
-                log.debug("doa step failed", exc_info=err)
+            self._guarded_step()
+
+    def _guarded_step(self) -> None:
+        try:
+            self._step()
+        except Exception as err:  # a bug or a bad block: say so, keep going
+            self.error = f"direction of arrival failed: {type(err).__name__}: {err}"
+            log.debug("doa step failed", exc_info=err)
 
     def _window(self) -> tuple[float, np.ndarray, int] | None:
         """The newest `window_s` of channels (time of its first sample), if due."""

@@ -44,13 +44,17 @@ Frames of the buffer before a track's first detection reuse its first box;
 the newest frame's audio, when the buffer stops short of its 40 ms, is padded
 by mirroring the last samples (zeros would read as silence on exactly the
 frame the decision is about). `timings` holds the milliseconds of each stage
-of the last call.
+of the last call; with a `meter` (`gazed.sim.CostProfile.charge`: a simulated
+run on another CPU's profile) they are what the profile says the call costs,
+and the budget above plans with those, so a simulated run decides the same on
+every machine.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -149,7 +153,8 @@ class SpeakerScorer:
 
     def __init__(self, models_dir: str | Path | None = None, asd: AsdConfig | None = None,
                  faces: FacesConfig | None = None, model=None, finder=None,
-                 hfov_deg: float = paper.CAMERA_HFOV_DEG, realtime: bool = False) -> None:
+                 hfov_deg: float = paper.CAMERA_HFOV_DEG, realtime: bool = False,
+                 meter: Callable[[dict[str, float]], dict[str, float]] | None = None) -> None:
         from gazed.paths import models_dir as default_models_dir
 
         self.hfov_deg = float(hfov_deg)
@@ -179,12 +184,13 @@ class SpeakerScorer:
         # the daemon's scorer keeps to its interval (module doc); offline analysis runs everything
         self.budget_ms = self.asd.interval_s * self.asd.budget_fraction * 1e3 if realtime else None
         self.skip_below_dbfs = self.asd.skip_below_dbfs if realtime else float("-inf")
-        if realtime:
+        self.meter = meter        # measured timings -> charged ones (a cost profile), or None: as measured
+        if realtime and meter is None:
             from gazed.hardware import OtherLoad
 
             self.others: OtherLoad | None = OtherLoad()
         else:
-            self.others = None
+            self.others = None    # (a charged cost does not depend on what else this machine runs)
         self.cost = TickCost()
         self.timings: dict[str, float] = {}
         self.reset()
@@ -233,11 +239,11 @@ class SpeakerScorer:
         tm = {"detection": 0.0, "tracking": 0.0, "crops": 0.0, "mfcc": 0.0, "model": 0.0}
         frames = snapshot.frames
         if not frames:
-            self.timings = {**tm, "total": 0.0, "new_frames": 0, "detected_frames": 0}
+            self._finish(tm, t_start, 0, [], float("-inf"), faces_run=0, detected=0)
             return []
         ks, src = grid([f.t for f in frames])
         if len(ks) == 0:
-            self.timings = {**tm, "total": 0.0, "new_frames": 0, "detected_frames": 0}
+            self._finish(tm, t_start, 0, [], float("-inf"), faces_run=0, detected=0)
             return []
         ks, src = ks[-self.buffer_frames:], src[-self.buffer_frames:]
         by_k = {int(k): frames[int(j)].image for k, j in zip(ks, src)}
@@ -251,7 +257,9 @@ class SpeakerScorer:
             self.reset()  # time went backwards, or a long gap: start over
         new_k = ks if self._last_k is None else ks[ks > self._last_k]
         # 2-3. detect the chosen new frames and track
+        detected = 0
         for k in self._detect_frames(new_k):
+            detected += 1
             t0 = time.perf_counter()
             priors = list(self.tracker.boxes_at(k, warp).values())
             dets = self.finder.find(by_k[k], priors)
@@ -285,7 +293,7 @@ class SpeakerScorer:
                 self.stream.reset()
             out = [FaceScore(tr.id, tuple(float(v) for v in tr.box_or_first(newest, self.max_missing, warp)),
                              SILENT_LOGIT, (SILENT_LOGIT,) * T, frames_now, heard=False) for tr in live]
-            self._finish(tm, t_start, n_new, out, level, faces_run=0)
+            self._finish(tm, t_start, n_new, out, level, faces_run=0, detected=detected)
             return out
         run = self._faces_to_run(live)
         # 4. crops
@@ -324,7 +332,7 @@ class SpeakerScorer:
                 last = self._last_run[tr.id][1]
                 face = FaceScore(tr.id, box, last.score, last.frame_scores, last.frames, fresh=False)
             out.append(face)
-        self._finish(tm, t_start, n_new, out, level, faces_run=len(crops))
+        self._finish(tm, t_start, n_new, out, level, faces_run=len(crops), detected=detected)
         if load is not None:
             self.timings["other_cores"] = round(load, 2)
             self.timings["spinning"] = float(not getattr(self.model, "contended", False))
@@ -351,12 +359,15 @@ class SpeakerScorer:
         return set(must) | {tr.id for tr in ranked[:k]}
 
     def _finish(self, tm: dict[str, float], t_start: float, n_new: int, out: list[FaceScore],
-                level: float, faces_run: int) -> None:
+                level: float, faces_run: int, detected: int) -> None:
         total = (time.perf_counter() - t_start) * 1e3
+        timings = {**tm, "total": total, "new_frames": n_new, "detected_frames": detected, "faces": len(out),
+                   "faces_run": faces_run, "audio_dbfs": round(level, 1) if np.isfinite(level) else -200.0}
+        if self.meter is not None:
+            timings = self.meter(timings)
         if faces_run:
-            self.cost.add(total - tm["model"], tm["model"], faces_run)
-        self.timings = {**tm, "total": total, "new_frames": n_new, "faces": len(out), "faces_run": faces_run,
-                        "audio_dbfs": round(level, 1) if np.isfinite(level) else -200.0}
+            self.cost.add(timings["total"] - timings["model"], timings["model"], faces_run)
+        self.timings = timings
 
     def _store_views(self, ks: np.ndarray, src: np.ndarray, poses, width: int, height: int) -> None:
         """Each grid frame's head pose and view factors, computed once per frame and pose."""

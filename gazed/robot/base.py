@@ -9,10 +9,10 @@ from __future__ import annotations
 import abc
 import asyncio
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from gazed.clock import MONOTONIC, Clock
 from gazed.errors import DeviceError
 
 # The Nao's head anti-collision limits (NAO V5/V6, Aldebaran's joint documentation):
@@ -124,6 +124,7 @@ class Robot(abc.ABC):
 
     limits: JointLimits = NAO_HEAD
     pose_epoch: int = 0
+    clock: Clock = MONOTONIC      # what `play` and `move_to` time themselves by (the daemon's clock)
 
     @abc.abstractmethod
     async def connect(self, *, required: bool = True) -> None:
@@ -159,14 +160,14 @@ class Robot(abc.ABC):
         if epoch is None:
             epoch = self.pose_epoch
         clamped = False
-        t0 = time.monotonic()
+        t0 = self.clock()
         i, n = 0, len(times)
         try:
             while i < n:
-                delay = t0 + times[i] - time.monotonic()
+                delay = t0 + times[i] - self.clock()
                 if delay > 0:
                     await asyncio.sleep(delay)
-                now = time.monotonic() - t0
+                now = self.clock() - t0
                 while i + 1 < n and times[i + 1] <= now:
                     i += 1
                 clamped |= await self.set_target(yaws[i], pitches[i], epoch=epoch)
@@ -188,24 +189,24 @@ class Robot(abc.ABC):
             epoch = self.pose_epoch
         clamped = await self.set_target(yaw, pitch, speed_fraction, epoch=epoch)
         ty, tp, _ = self.limits.clamp(yaw, pitch)
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        last, still_since = None, time.monotonic()
+        deadline = None if timeout_s is None else self.clock() + timeout_s
+        last, still_since = None, self.clock()
         try:
-            while deadline is None or time.monotonic() < deadline:
+            while deadline is None or self.clock() < deadline:
                 await asyncio.sleep(poll_s)
                 if epoch != self.pose_epoch:
                     raise RobotUnavailable("reconnected during the move; the pose is stale")
                 y, p = await self.read_joints()
                 if deadline is None:
                     due = max(abs(ty - y) / YAW_MAX_SPEED_DPS, abs(tp - p) / PITCH_MAX_SPEED_DPS) / speed_fraction
-                    deadline = time.monotonic() + due + 1.5
+                    deadline = self.clock() + due + 1.5
                 if abs(y - ty) <= tol_deg and abs(p - tp) <= tol_deg:
                     break
                 if last is not None and abs(y - last[0]) < 0.01 and abs(p - last[1]) < 0.01:
-                    if time.monotonic() - still_since > 0.25:
+                    if self.clock() - still_since > 0.25:
                         break  # stopped short (a limit NAOqi applies, a blocked joint)
                 else:
-                    still_since = time.monotonic()
+                    still_since = self.clock()
                 last = (y, p)
         except asyncio.CancelledError:
             await self._stop_quietly()

@@ -1,4 +1,4 @@
-"""The dry-run robot: a `SimulatedHead` in this process, on the monotonic clock.
+"""The dry-run robot: a `SimulatedHead` in this process, on the daemon's clock (`gazed.clock`).
 
 No task runs: every call first steps the simulation to "now", so the head
 moves exactly as much as real time passed between calls, and an idle fake
@@ -38,10 +38,14 @@ class FakeRobot(Robot):
         self._stiffness = stiffness
         self._stiffness_on_exit = stiffness_on_exit
         self.play_mode = play_mode
-        self._clock = clock
+        self.clock = clock
         self._last = clock()
         self._open = False
         self.clamped_count = 0  # commands cut to the joint limits
+
+    def use_clock(self, clock: Callable[[], float]) -> None:
+        """Run on `clock` from now on (a simulated run's: `gazed.clock`)."""
+        self.clock, self._last = clock, clock()
 
     @classmethod
     def from_config(cls, config: RobotConfig, **kw) -> "FakeRobot":
@@ -50,7 +54,7 @@ class FakeRobot(Robot):
                    **{"limits": head_limits(config.model), **kw})
 
     def _advance(self) -> None:
-        now = self._clock()
+        now = self.clock()
         if now > self._last:
             self.head.step(now - self._last)
         self._last = max(self._last, now)

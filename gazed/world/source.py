@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from gazed.capture.base import ThreadedSource
+from gazed.capture.base import PacedSource
 from gazed.frames import AudioChunk, VideoFrame
 from gazed.world import sound
 from gazed.world.world import World
@@ -31,7 +31,7 @@ from gazed.world.world import World
 LATE_FRAMES = 3.0
 
 
-class WorldSource(ThreadedSource):
+class WorldSource(PacedSource):
     kind = "world"
     live = False
 
@@ -43,7 +43,6 @@ class WorldSource(ThreadedSource):
         self.fps = world.camera.fps
         self.channel_listeners: list[Callable[[float, np.ndarray, int], None]] = []
         self.pose = (0.0, 0.0)          # the head's latest measured pose (yaw, pitch), deg
-        self._wall0: float | None = None
         self.passes = 0
         self.render_s = 0.0          # thread CPU time spent rendering frames and sound
         self.ended_at: float | None = None
@@ -58,14 +57,6 @@ class WorldSource(ThreadedSource):
         self.pose = (float(yaw_deg), float(pitch_deg))
 
     @property
-    def started(self) -> bool:
-        return self._wall0 is not None
-
-    def now(self) -> float:
-        """World time now (0 until the first frame)."""
-        return 0.0 if self._wall0 is None else time.monotonic() - self._wall0
-
-    @property
     def duration(self) -> float:
         return self.world.duration_s
 
@@ -76,12 +67,8 @@ class WorldSource(ThreadedSource):
             out["passes"] = self.passes
         return out
 
-    def rearm(self) -> None:
-        super().rearm()
-        self._wall0 = None
-
-    # ---- the thread ---------------------------------------------------------------------
-    def _produce(self) -> None:
+    # ---- the time line (a thread in real time, the loop on simulated time) -----------------------
+    def _steps(self) -> Iterator[float]:
         self.world.load()
         end = math.inf if self.world.loop else self.world.duration_s
         n_frames = math.inf if self.world.loop else max(1, math.ceil(end * self.fps - 1e-9))
@@ -89,7 +76,7 @@ class WorldSource(ThreadedSource):
         period = 1.0 / self.fps
         frame_i, sent = 0, 0
         last_pose = self.pose
-        self._wall0 = time.monotonic()
+        self._start_clock()
         try:
             while not self._stopping.is_set():
                 t_frame = frame_i * period if frame_i < n_frames else math.inf
@@ -97,8 +84,7 @@ class WorldSource(ThreadedSource):
                 if t_frame == math.inf and t_block == math.inf:
                     return
                 if t_block <= t_frame:
-                    if not self._sleep_until(t_block):
-                        return
+                    yield t_block
                     n = int(min(self.block, n_samples - sent))
                     pose = self.pose
                     c0 = time.thread_time()
@@ -115,8 +101,7 @@ class WorldSource(ThreadedSource):
                     if self.world.loop:
                         self.passes = int(sent // self.world.period_samples)
                 else:
-                    if not self._sleep_until(t_frame):
-                        return
+                    yield t_frame
                     if self.now() - t_frame > LATE_FRAMES * period:
                         self.stats.frames_dropped += 1
                     else:
@@ -128,9 +113,3 @@ class WorldSource(ThreadedSource):
         finally:
             self._stopping.set()
             self.ended_at = self.now()
-
-    def _sleep_until(self, t: float) -> bool:
-        delay = self._wall0 + t - time.monotonic()   # type: ignore[operator]
-        if delay > 0:
-            return not self._stopping.wait(delay)
-        return not self._stopping.is_set()

@@ -1,0 +1,112 @@
+"""`gazed sim [ROOM.toml | --source FILE] [--cost PROFILE.json] [--record F.jsonl] [--seed N] [--json]`:
+the whole daemon on a simulated clock.
+
+The same daemon as `gazed --dry-run --world ROOM.toml` (or `--source FILE`), the
+same code paths, on a clock that jumps over the waiting (`gazed.clock`,
+`gazed.sim`): the run takes as long as its computation, and the scorer's cost
+is charged to the clock: as measured on this CPU (default) or from a cost
+profile written by `gazed bench asd --write-cost PROFILE.json`, so a run shows
+how a slower or faster machine would behave, late and dropped ticks included.
+With a profile the same inputs, seed and profile give a byte-identical
+record. It writes the record a real-time run writes (`--record`), then the
+report `gazed report` prints (against the room, or `--truth`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from gazed.config import Config
+from gazed.errors import GazedError
+
+log = logging.getLogger("gazed")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("room", metavar="ROOM.toml", nargs="?",
+                        help="the simulated room (docs/world.md); without it and without --source, the demo room")
+    parser.add_argument("--source", metavar="FILE", help="replay a video file (with audio) instead of a room")
+    parser.add_argument("--cost", metavar="PROFILE.json",
+                        help="what the scorer's work costs (`gazed bench asd --write-cost`); default: as measured "
+                             "on this CPU as it runs")
+    parser.add_argument("--record", metavar="FILE.jsonl", help="write the record (as `gazed --record`)")
+    parser.add_argument("--duration", metavar="SECONDS", type=float, help="stop after this long (simulated)")
+    parser.add_argument("--seed", type=int, help="the policy's sampling: overrides [attention] seed (default: that "
+                                                 "seed, or 0 where it is unset: a simulated run is reproducible)")
+    parser.add_argument("--truth", metavar="TURNS.json|ROOM.toml", help="judge a --source run against these turns")
+    parser.add_argument("--report", metavar="DIR", help="folder for the report's figures and summary.json "
+                                                         "(default: RECORD_report/ beside the record)")
+    parser.add_argument("--no-figures", action="store_true", help="the report's numbers only")
+    parser.add_argument("--json", action="store_true", help="print the run and its report as JSON")
+
+
+def main(args: argparse.Namespace, config: Config) -> int:
+    from gazed.clock import SimulatedLoop
+    from gazed.commands.run import build_daemon
+    from gazed.daemon.lean import defer_matplotlib
+    from gazed.sim import CostProfile, Simulation
+
+    if args.room and args.source:
+        raise GazedError("a room and --source are two inputs: give one of them")
+    if args.truth and not args.source:
+        raise GazedError("--truth judges a --source run; a room is its own truth")
+    profile = CostProfile.load(args.cost) if args.cost else None
+    seed = args.seed if args.seed is not None else (config.attention.seed or 0)
+    config = config.model_copy(update={"attention": config.attention.model_copy(update={"seed": seed})})
+    defer_matplotlib()
+    run = argparse.Namespace(dry_run=True, source=args.source, record=args.record, duration=args.duration,
+                             world=None if args.source else (args.room or ""), web=None, record_media=None,
+                             loop=False)
+    loop = SimulatedLoop()
+    sim = Simulation(loop, profile)
+    with tempfile.TemporaryDirectory(prefix="gazed-sim-") as tmp:
+        daemon = build_daemon(run, config, health_socket=str(Path(tmp) / "health.sock"), sim=sim)
+        wall0 = time.perf_counter()
+        try:
+            import asyncio
+
+            with asyncio.Runner(loop_factory=lambda: loop) as runner:
+                code = runner.run(daemon.run())
+        finally:
+            daemon.recorder.close()
+    wall = time.perf_counter() - wall0
+    summary = daemon.telemetry.summary()
+    out = {"simulated_s": summary["ran_s"], "wall_s": round(wall, 2),
+           "speed": round(summary["ran_s"] / wall, 2) if wall > 0 else None,
+           "cost": args.cost or "measured on this CPU",
+           "scored": summary["scored"], "late_ticks": summary["late_ticks"],
+           "dropped_snapshots": summary["dropped_snapshots"], "moves": summary["moves"],
+           "skipped_fixations": summary["skipped_fixations"],
+           "scorer_ms_p50": summary["scorer_ms_p50"], "record": args.record}
+    report = _report(args, config) if args.record else None
+    if args.json:
+        print(json.dumps({**out, **({"report": report[0]} if report else {})}, indent=2))
+    else:
+        print(f"gazed sim: {out['simulated_s']:g} s simulated in {out['wall_s']:g} s ({out['speed']}x); "
+              f"cost {out['cost']}; scored {out['scored']}, late {out['late_ticks']}, "
+              f"dropped {out['dropped_snapshots']}; moves {out['moves']}, skipped {out['skipped_fixations']}")
+        if report:
+            print(report[1])
+    return code
+
+
+def _report(args: argparse.Namespace, config: Config):
+    """(the JSON `gazed report --json` prints, its text) for the record just written."""
+    from gazed.commands.report import brief, default_out, text
+    from gazed.evaluation import report
+
+    out = Path(args.report) if args.report else default_out(args.record)
+    try:
+        summary = report.run(args.record, out, truth=args.truth, hfov_deg=config.camera.hfov_deg,
+                             size=(config.camera.width, config.camera.height), figures=not args.no_figures)
+    except OSError as err:
+        raise GazedError(f"--report {out}: cannot write ({err.strerror or err})") from None
+    for w in summary["warnings"]:
+        print(f"gazed sim: report: warning: {w}", file=sys.stderr)
+    return brief(summary, out), text(summary, out)
