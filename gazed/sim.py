@@ -218,3 +218,59 @@ class Simulation:
     @property
     def meter(self) -> Callable[[dict[str, float]], dict[str, float]] | None:
         return None if self.profile is None else self.profile.charge
+
+
+@dataclass
+class SimRun:
+    """What a simulated run leaves: the daemon (its telemetry, its record's recorder) and its times."""
+
+    daemon: Any
+    code: int
+    wall_s: float
+    summary: dict[str, Any]
+
+    @property
+    def simulated_s(self) -> float:
+        return float(self.summary["ran_s"])
+
+
+def simulate(config: Any, *, room: str | None = None, source: str | None = None, profile: CostProfile | None = None,
+             record: str | None = None, duration: float | None = None,
+             at: tuple[tuple[float, Callable[[Any], Any]], ...] = ()) -> SimRun:
+    """Run the daemon once on simulated time: over `room` (None and no `source`: the demo
+    room) or the file `source`, writing `record`. `at`: (simulated instant, fn(daemon)) to
+    do during the run, such as an operator's look or a robot outage (fn may be a coroutine
+    function). The config's seed is used as it is (`gazed sim` makes it 0 where unset)."""
+    import argparse
+    import tempfile
+
+    from gazed.clock import SimulatedLoop
+    from gazed.commands.run import build_daemon
+
+    if room is not None and source is not None:
+        raise GazedError("a room and --source are two inputs: give one of them")
+    run = argparse.Namespace(dry_run=True, source=source, record=record, duration=duration,
+                             world=None if source else (room or ""), web=None, record_media=None, loop=False)
+    loop = SimulatedLoop()
+    sim = Simulation(loop, profile)
+    with tempfile.TemporaryDirectory(prefix="gazed-sim-") as tmp:
+        daemon = build_daemon(run, config, health_socket=str(Path(tmp) / "health.sock"), sim=sim)
+
+        async def main() -> int:
+            for t, fn in at:
+                loop.call_at(t, _act, daemon, fn)
+            return await daemon.run()
+
+        wall0 = time.perf_counter()
+        try:
+            with asyncio.Runner(loop_factory=lambda: loop) as runner:
+                code = runner.run(main())
+        finally:
+            daemon.recorder.close()
+    return SimRun(daemon, code, time.perf_counter() - wall0, daemon.telemetry.summary())
+
+
+def _act(daemon: Any, fn: Callable[[Any], Any]) -> None:
+    out = fn(daemon)
+    if asyncio.iscoroutine(out):
+        daemon._spawn(out, "scripted")

@@ -190,3 +190,30 @@ def read_jsonl(path: Path) -> list[dict]:
         except ValueError:
             pass                   # a line being written
     return out
+
+
+# ---- simulated time (gazed sim) ------------------------------------------------------------------
+# The cost profiles the behaviour tests charge the scorer's work at (`gazed bench asd --write-cost`):
+# a run on a profile decides the same on every machine, at any load (tests/data/cost/README.md).
+COSTS = ROOT / "tests" / "data" / "cost"
+SLOW_CPU = COSTS / "epyc_zen3.json"
+
+
+def simulate(tmp: Path, *, room: Path | str | None = None, source: Path | str | None = None,
+             sections: dict[str, dict] | None = None, cost: Path | None = SLOW_CPU, duration: float | None = None,
+             at=(), name: str = "sim") -> list[dict]:
+    """The whole daemon on simulated time, in this process (`gazed.sim.simulate`): its record's lines.
+    `sections`: config sections over the defaults; `at`: (instant, fn(daemon)) to do during the run."""
+    from gazed.config import load_config
+    from gazed.sim import CostProfile
+    from gazed.sim import simulate as run
+
+    cfg_path = write_toml(tmp / f"{name}.toml", sections or {})
+    config = load_config(cfg_path)
+    if config.attention.seed is None:
+        config = config.model_copy(update={"attention": config.attention.model_copy(update={"seed": 0})})
+    rec = tmp / f"{name}.jsonl"
+    res = run(config, room=None if room is None else str(room), source=None if source is None else str(source),
+              profile=None if cost is None else CostProfile.load(cost), record=str(rec), duration=duration, at=at)
+    assert res.code == 0, res.summary
+    return read_jsonl(rec)

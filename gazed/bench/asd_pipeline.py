@@ -73,7 +73,9 @@ def bench_ticks(n_faces: int = 3, ticks: int = 20, config: Config | None = None,
     rate = scene.rate
     flops, no_flops = model_arithmetic(mdir, config.asd.weights, int(round(buf * paper.ASD_VIDEO_FPS)))
     roof = GemmRoofline(flops_per_face_tick(flops, n_faces)) if flops and roofline else None
+    t_load = time.perf_counter()
     scorer = SpeakerScorer(mdir, config.asd, config.faces)
+    load_s = time.perf_counter() - t_load
     captured: dict = {}
     inner = scorer.stream.score_tick
 
@@ -94,6 +96,7 @@ def bench_ticks(n_faces: int = 3, ticks: int = 20, config: Config | None = None,
         torch_model = load_light_asd(weights_path(mdir, config.asd.weights))
 
     rows, eager_ms, faces_seen = [], [], []
+    first_ms = 0.0
     t_now, k = buf, 0
     warm_left, measured = warmup, 0
     try:
@@ -103,6 +106,8 @@ def bench_ticks(n_faces: int = 3, ticks: int = 20, config: Config | None = None,
             snap = Snapshot(window, scene.audio[i0:i1], t_now - buf, rate)
             captured.clear()
             res = scorer.score(snap)
+            if k == 0:                   # the first call also warms the models up: part of loading them
+                first_ms = scorer.timings["total"]
             t_now += step
             k += 1
             if warm_left > 0 or (len(res) < n_faces and k <= max_warm):
@@ -158,5 +163,11 @@ def bench_ticks(n_faces: int = 3, ticks: int = 20, config: Config | None = None,
         res["load_average_1min"] = os.getloadavg()[0]
     except OSError:
         pass
-    res.pop("detected_frames_per_tick")
+    res["detected_frames_per_tick"] = med("detected_frames")
+    from gazed.sim import CostProfile
+
+    # what `gazed sim --cost` charges for this CPU's work (`gazed bench asd --write-cost`)
+    res["cost_profile"] = CostProfile.from_ticks(
+        rows, load_s + max(0.0, first_ms - (res["tick_ms"] or 0.0)) / 1e3, res.get("cpu"), note=f"gazed bench asd --faces {n_faces} --ticks {ticks}, load average "
+                                          f"{res.get('load_average_1min', float('nan')):.2f}").to_json()
     return res

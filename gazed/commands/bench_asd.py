@@ -30,10 +30,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ticks", type=int, default=20, metavar="K", help="ticks to time (default 20)")
     parser.add_argument("--no-eager", action="store_true", help="skip the eager PyTorch comparison (no torch)")
     parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--write-cost", metavar="PROFILE.json",
+                        help="also write this CPU's cost profile, for `gazed sim --cost PROFILE.json`")
 
 
 def main(args: argparse.Namespace, config: Config) -> int:
     import json
+    import sys
 
     if not 1 <= args.faces <= 6:
         raise GazedError("--faces must be 1 to 6 (people side by side in a 640x480 frame)")
@@ -46,7 +49,16 @@ def main(args: argparse.Namespace, config: Config) -> int:
             raise GazedError("the eager comparison needs torch (pip install '.[train]'), or pass --no-eager") from None
     from gazed.bench.asd_pipeline import bench_ticks
 
+    if args.write_cost:
+        from gazed.paths import check_output_file
+
+        check_output_file(args.write_cost, "--write-cost")
     res = bench_ticks(args.faces, args.ticks, config, eager=not args.no_eager)
+    if args.write_cost:
+        from gazed.sim import CostProfile
+
+        CostProfile.from_json(res["cost_profile"]).save(args.write_cost)
+        print(f"gazed bench asd: wrote the cost profile {args.write_cost} (for gazed sim --cost)", file=sys.stderr)
     if args.json:
         print(json.dumps(res, indent=1))
         return 0

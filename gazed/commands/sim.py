@@ -18,8 +18,6 @@ import argparse
 import json
 import logging
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 from gazed.config import Config
@@ -47,39 +45,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace, config: Config) -> int:
-    from gazed.clock import SimulatedLoop
-    from gazed.commands.run import build_daemon
     from gazed.daemon.lean import defer_matplotlib
-    from gazed.sim import CostProfile, Simulation
+    from gazed.sim import CostProfile, simulate
 
     if args.room and args.source:
         raise GazedError("a room and --source are two inputs: give one of them")
     if args.truth and not args.source:
         raise GazedError("--truth judges a --source run; a room is its own truth")
+    if args.duration is not None and not args.duration > 0:
+        raise GazedError(f"--duration must be a positive number of seconds (got {args.duration:g})")
     profile = CostProfile.load(args.cost) if args.cost else None
     seed = args.seed if args.seed is not None else (config.attention.seed or 0)
     config = config.model_copy(update={"attention": config.attention.model_copy(update={"seed": seed})})
     defer_matplotlib()
-    run = argparse.Namespace(dry_run=True, source=args.source, record=args.record, duration=args.duration,
-                             world=None if args.source else (args.room or ""), web=None, record_media=None,
-                             loop=False)
-    loop = SimulatedLoop()
-    sim = Simulation(loop, profile)
-    with tempfile.TemporaryDirectory(prefix="gazed-sim-") as tmp:
-        daemon = build_daemon(run, config, health_socket=str(Path(tmp) / "health.sock"), sim=sim)
-        wall0 = time.perf_counter()
-        try:
-            import asyncio
-
-            with asyncio.Runner(loop_factory=lambda: loop) as runner:
-                code = runner.run(daemon.run())
-        finally:
-            daemon.recorder.close()
-    wall = time.perf_counter() - wall0
-    summary = daemon.telemetry.summary()
-    out = {"simulated_s": summary["ran_s"], "wall_s": round(wall, 2),
-           "speed": round(summary["ran_s"] / wall, 2) if wall > 0 else None,
-           "cost": args.cost or "measured on this CPU",
+    res = simulate(config, room=args.room, source=args.source, profile=profile, record=args.record,
+                   duration=args.duration)
+    summary = res.summary
+    out = {"simulated_s": summary["ran_s"], "wall_s": round(res.wall_s, 2),
+           "speed": round(summary["ran_s"] / res.wall_s, 2) if res.wall_s > 0 else None,
+           "cost": args.cost or "measured on this CPU", "seed": seed,
            "scored": summary["scored"], "late_ticks": summary["late_ticks"],
            "dropped_snapshots": summary["dropped_snapshots"], "moves": summary["moves"],
            "skipped_fixations": summary["skipped_fixations"],
@@ -93,7 +77,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
               f"dropped {out['dropped_snapshots']}; moves {out['moves']}, skipped {out['skipped_fixations']}")
         if report:
             print(report[1])
-    return code
+    return res.code
 
 
 def _report(args: argparse.Namespace, config: Config):
