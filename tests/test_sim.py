@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from gazed.clock import SimulatedLoop, is_simulated, run_simulated, sleep_until
+from gazed.clock import is_simulated, run_simulated, sleep_until
 from gazed.errors import GazedError
 from gazed.sim import ClockedWorker, CostProfile
 from helpers import ROOT, SLOW_CPU, read_jsonl, simulate
