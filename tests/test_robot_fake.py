@@ -162,13 +162,15 @@ def test_play_as_one_timed_interpolation():
         await asyncio.sleep(0)
         clock.t += 0.1
         mid = await r.read_joints()
+        await asyncio.sleep(0.1)
+        assert not task.done()                # the last key is not due on the robot's clock yet
         clock.t += 0.4
         clamped = await task
         return clamped, time.monotonic() - t0, mid, await r.read_joints()
 
     clamped, took, mid, end = run(go())
     assert clamped is True and r.clamped_count == 1
-    assert 0.4 <= took < 1.5                  # returns when the last key is due
+    assert took < 1.5                         # returns once the last key is due on its clock
     assert mid == pytest.approx((10.0, 2.5))
     assert end == pytest.approx((10.0, NAO_HEAD.pitch_range(10.0)[1]))   # the range at that yaw
 
