@@ -148,6 +148,85 @@ def test_file_stop_ends_the_replay_quickly(clip):
     assert asyncio.run(main()) < 0.2
 
 
+class SilentDecoder(FileSource):
+    """The old race, made certain: the decoder thread returns after a few frames without
+    handing over the end marker (as it did when `stop()` came while it waited on a full queue)."""
+
+    def _decode_ahead(self, out):
+        from gazed.perception import media as m
+
+        frames = m.iter_video(self.path)
+        try:
+            for _, frame in zip(range(3), frames):
+                out.put(frame)
+        finally:
+            frames.close()
+
+
+def test_the_pacing_thread_ends_when_its_decoder_has_gone_without_a_word(clip):
+    src = SilentDecoder(clip, RATE)
+    src.open()
+    sink = Collect()
+
+    async def main():
+        await asyncio.wait_for(src.run(sink), 30.0)     # (before: waited in ahead.get() for ever)
+
+    asyncio.run(main())
+    assert len(sink.frames) == 3 and src.stats.state == "ended"
+
+
+@pytest.mark.parametrize("after_frames", [0, 1, 4, 12, 30])
+def test_stop_at_any_point_of_a_looped_file_ends_both_threads(clip, after_frames):
+    """`stop()` wherever the two threads are (decoder blocked on a full queue, pacing waiting):
+    the source ends and no thread of it is left."""
+    src = FileSource(clip, RATE, loop=True)
+    src.open()
+    sink = Collect()
+
+    async def main():
+        task = asyncio.create_task(src.run(sink))
+        await until(lambda: len(sink.frames) >= after_frames, what=f"{after_frames} frames")
+        src.stop()
+        await asyncio.wait_for(task, 30.0)
+
+    asyncio.run(main())
+    left = [t.name for t in threading.enumerate() if t.name in ("gazed-file-decode", "gazed-file")]
+    deadline = time.monotonic() + 5.0
+    while left and time.monotonic() < deadline:
+        time.sleep(0.05)
+        left = [t.name for t in threading.enumerate() if t.name in ("gazed-file-decode", "gazed-file")]
+    assert not left
+
+
+def test_on_simulated_time_the_file_plays_on_the_loop_at_its_media_times(clip):
+    """`gazed sim`: no thread, each frame handed over at its media instant of the simulated clock."""
+    from gazed.clock import SimulatedLoop
+
+    loop = SimulatedLoop(start=100.0)
+    src = FileSource(clip, RATE, block_ms=20)
+    src.open()
+    src.use_clock(loop.time, simulated=True)
+    seen = []
+
+    class AtClock(Collect):
+        def push_frame(self, f):
+            seen.append((f.t, src.now()))
+            super().push_frame(f)
+
+    sink = AtClock()
+    loop.run_until_complete(src.run(sink))
+    loop.close()
+    assert sink.thread_ids == {threading.get_ident()}
+    assert len(sink.frames) == int(1.5 * FPS)
+    for t, now in seen:
+        assert now == pytest.approx(t, abs=1e-9)
+    lens = np.array([len(c.samples) for c in sink.chunks])
+    starts = np.array([c.t for c in sink.chunks])
+    np.testing.assert_allclose(starts[1:], starts[:-1] + lens[:-1] / RATE, atol=1e-9)
+    assert lens.sum() == len(media.read_audio(clip, RATE))      # every sample, none twice
+    assert src.stats.state == "ended"
+
+
 def test_missing_undecodable_and_silent_files(tmp_path):
     with pytest.raises(MediaError, match="no such file"):
         FileSource(tmp_path / "nope.mp4", RATE).open()
