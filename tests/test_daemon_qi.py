@@ -4,9 +4,9 @@
 unchanged with `[robot] backend = "qi"` (no --dry-run) on the shipped demo
 scene (speakers taking turns). Mid-run the fake robot process is killed and
 restarted: health says degraded with the robot's reason meanwhile, the
-daemon reconnects and goes on following the speakers, and the first move
-after the restart is built on the restarted robot's encoders, not on the pose
-from before.
+daemon reconnects and goes on, and the first move after the restart is built
+on the restarted robot's encoders, not on the pose from before. (That it goes
+on following the speakers is judged on simulated time: test_behaviour_sim.py.)
 """
 
 from __future__ import annotations
@@ -23,16 +23,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazed.attention import pixel_to_angles
 from gazed.health.client import query
 from gazed.paths import ASSETS_DIR
 from helpers import PATIENCE_S, free_port, sigterm, wait_health, wait_until, write_toml
 
 SCENE = ASSETS_DIR / "demo_scene.mp4"
 TRUTH = ASSETS_DIR / "demo_scene.json"
-REACTION_S = 2.5          # as tests/test_daemon.py: 1 s buffer + a tick + a move under way
-WITHIN_DEG = 10.0
-MOST = 0.6
 DOWN_S = 1.5              # how long the robot stays dead
 
 pytestmark = pytest.mark.slow
@@ -170,27 +166,9 @@ def test_no_move_is_built_on_the_pose_from_before_the_restart(qi_run):
         open_ = m["event"] == "start"
 
 
-def test_head_follows_the_speakers_before_and_after_the_restart(qi_run):
-    truth, rec = qi_run["truth"], qi_run["record"]
-    lo, hi = outage(rec)
-    w, h = truth["size"]
-    joints = np.array([(r["t"], r["yaw"]) for r in rec if r["type"] == "joints"])
-    report = []
-    for turn in truth["turns"]:
-        if turn["speaker"] is None:
-            continue
-        start, end = turn["start"] + REACTION_S, turn["end"]
-        if start < hi + REACTION_S and end > lo:       # the turn the robot died in
-            start = max(start, hi + REACTION_S)
-            if end - start < 1.0:
-                continue
-        x1, y1, x2, y2 = turn["box"]
-        want = pixel_to_angles((x1 + x2) / 2, (y1 + y2) / 2, w, h, 90.0)[0]
-        sel = (joints[:, 0] >= start) & (joints[:, 0] < end)
-        assert sel.sum() >= 10, f"too few joint samples in turn {turn}"
-        report.append((turn["speaker"], round(want, 1), round(float((np.abs(joints[sel, 1] - want) <= WITHIN_DEG).mean()), 2)))
-    assert len(report) >= 3 and all(frac >= MOST for _, _, frac in report), report
-    assert any(t["start"] > hi for t in truth["turns"] if t["speaker"] is not None)
+# How the head follows the speakers before and after an outage is behaviour, judged on simulated
+# time where the machine's speed cannot change it (tests/test_behaviour_sim.py, the in-process head's
+# `outage`); here, over real qi: the reconnection, the health, and no move on a stale pose.
 
 
 def status_lines(tmp: Path) -> list[str]:
