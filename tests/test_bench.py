@@ -5,6 +5,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from helpers import PATIENCE_S
 
 KEYS_ASD = {"model_ms_per_face", "eager_ms_per_face", "tick_ms", "detection_ms", "crops_ms", "mfcc_ms",
@@ -20,9 +22,15 @@ def _json(*args: str, timeout: float = 300 + PATIENCE_S) -> dict:
     return json.loads(r.stdout[r.stdout.index("{"):])
 
 
-def test_bench_asd_json_has_every_stage_and_the_eager_comparison():
-    d = _json("asd", "--faces", "2", "--ticks", "2", "--json")
+def test_bench_asd_json_has_every_stage_and_the_eager_comparison(tmp_path):
+    from gazed.sim import CostProfile
+
+    d = _json("asd", "--faces", "2", "--ticks", "2", "--json", "--write-cost", str(tmp_path / "cost.json"))
     assert KEYS_ASD <= set(d), sorted(d)
+    # the cost profile for `gazed sim --cost`: the same run's figures, per unit of work
+    prof = CostProfile.load(tmp_path / "cost.json")
+    assert prof.model_ms_per_face == pytest.approx(d["model_ms_per_face"], rel=0.5)
+    assert prof.detect_ms_per_frame > 0 and prof.load_s > 0 and prof.cpu == d["cpu"]
     assert d["faces"] == 2 and d["faces_tracked"] == 2 and d["ticks"] == 2
     assert d["buffer_frames"] == 25 and d["new_s_per_tick"] == 0.5
     assert 0 < d["model_ms_per_face"] < d["eager_ms_per_face"]

@@ -323,7 +323,7 @@ def test_a_slow_cpu_degrades_once_steady_unless_the_input_is_lost():
     cam = Src()
     tel = telemetry(clock, sources=[cam])
     tel.notify(ev.Ticking())
-    tel.cpu_steady.t0 = clock.t - 20                          # the ticks began 20 s ago
+    tel.ticking_since = clock.t - 20                          # the ticks began 20 s ago (on its clock)
     tel.notify(ev.Ready(1.0))
     for _ in range(5):                                        # 1 / 2 s; 2 / s wanted
         tel.notify(scored())

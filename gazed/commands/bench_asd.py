@@ -49,16 +49,17 @@ def main(args: argparse.Namespace, config: Config) -> int:
             raise GazedError("the eager comparison needs torch (pip install '.[train]'), or pass --no-eager") from None
     from gazed.bench.asd_pipeline import bench_ticks
 
-    if args.write_cost:
+    write_cost = getattr(args, "write_cost", None)
+    if write_cost:
         from gazed.paths import check_output_file
 
-        check_output_file(args.write_cost, "--write-cost")
+        check_output_file(write_cost, "--write-cost")
     res = bench_ticks(args.faces, args.ticks, config, eager=not args.no_eager)
-    if args.write_cost:
+    if write_cost:
         from gazed.sim import CostProfile
 
-        CostProfile.from_json(res["cost_profile"]).save(args.write_cost)
-        print(f"gazed bench asd: wrote the cost profile {args.write_cost} (for gazed sim --cost)", file=sys.stderr)
+        CostProfile.from_json(res["cost_profile"]).save(write_cost)
+        print(f"gazed bench asd: wrote the cost profile {write_cost} (for gazed sim --cost)", file=sys.stderr)
     if args.json:
         print(json.dumps(res, indent=1))
         return 0
