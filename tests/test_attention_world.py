@@ -1,22 +1,24 @@
-"""The daemon in the world rooms, as a user runs it (`gazed --dry-run --world ROOM --record F`):
-the default ("group") policy's figures per turn, from the record's joints and the room's truth,
-including turns that begin out of the picture; the mono-microphone case (no direction of
-arrival: the map of people finds the speaker, and the record says how); and the daemon's
-health with a misconfigured microphone array or a direction source that stops (in-process,
-with a stand-in scorer: it goes on with what it has).
+"""The daemon in the world rooms, on simulated time (`gazed sim ROOM --cost tests/data/cost/epyc_zen3.json`:
+the same daemon and code paths as `gazed --dry-run --world ROOM --record F`, on a clock that jumps,
+the scorer's work charged at a measured slow 2-core CPU's cost): the default ("group") policy's
+figures per turn, from the record's joints and the room's truth, including turns that begin out
+of the picture; the mono-microphone case (no direction of arrival: the map of people finds the
+speaker, and the record says how); and the daemon's health with a misconfigured microphone array
+or a direction source that stops (with a stand-in scorer: it goes on with what it has, and says
+so in the time `[hearing] stall_s` gives).
+
+Nothing here depends on this machine's speed or load: the same room, seed and profile give the
+same record however fast the machine is and whatever else runs on it, so the bounds are the
+issue's targets, judged on the slow CPU's profile, and a run that misses one is the behaviour's,
+not the load's. (The wall time is the computation's: the real models run on every tick.)
 
 Reaction: from a turn's start to the head's yaw within 10 deg of the speaker's and staying so
-for 0.5 s. The figures depend on the scorer's speed only a little (the voice's direction and
-the voice activity run on the sound as it arrives); the bounds are the issue's targets, which
-the runs here meet with margin (docs/attention.md has the measured figures)."""
+for 0.5 s (docs/attention.md has the measured figures)."""
 
 from __future__ import annotations
 
 import asyncio
-import json
-import os
-import subprocess
-import sys
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +26,7 @@ import pytest
 
 from gazed.paths import ASSETS_DIR
 from gazed.world.room import load_room
-from helpers import PATIENCE_S, ROOT, until, write_toml
+from helpers import ROOT, SLOW_CPU, simulate
 
 ROOM5 = ROOT / "tests" / "data" / "room5.toml"
 ROOM3 = ROOT / "tests" / "data" / "room3.toml"
@@ -37,18 +39,14 @@ pytestmark = pytest.mark.slow
 
 
 def run_world(tmp: Path, room: Path, **sections) -> dict:
-    cfg = {"attention": {"seed": 0}, "health": {"socket": str(tmp / "gazed.sock")}}
+    """The room on simulated time, on the slow CPU's cost profile: the record and the room."""
+    cfg = {"attention": {"seed": 0}}
     for k, v in sections.items():
         cfg.setdefault(k, {}).update(v)
-    rec = tmp / "run.jsonl"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    for k in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "GAZED_CONFIG"):
-        env.pop(k, None)
-    proc = subprocess.run([sys.executable, "-m", "gazed", "--config", str(write_toml(tmp / "config.toml", cfg)),
-                           "--dry-run", "--world", str(room), "--record", str(rec)], cwd=tmp, env=env,
-                          capture_output=True, text=True, timeout=load_room(room).duration_s + 2 * PATIENCE_S)
-    return {"rc": proc.returncode, "stderr": proc.stderr, "room": load_room(room),
-            "record": [json.loads(x) for x in rec.read_text().splitlines()]}
+    record = simulate(tmp, room=room, sections=cfg, cost=SLOW_CPU, name=room.stem)
+    head = record[0]
+    assert head["type"] == "world" and head["room_sha256"] == hashlib.sha256(room.read_bytes()).hexdigest(), head
+    return {"room": load_room(room), "record": record}
 
 
 def turns(run: dict) -> list[dict]:
@@ -116,10 +114,10 @@ def mono(tmp_path_factory):
 
 
 def test_five_people_over_140_degrees_every_turn_followed(room5):
-    assert room5["rc"] == 0, room5["stderr"][-3000:]
     rows = turns(room5)
     report = [(r["who"], r["start"], r["reaction"], round(r["share_2.5"], 2), r["in_view"]) for r in rows]
     print(report)
+    assert all(r["reaction"] is not None for r in rows), report        # every turn reached
     assert all(r["share_2.5"] >= 0.75 for r in rows), report
     inside = [r for r in rows if r["in_view"] and r["reaction"] != 0.0]   # (not already on them)
     outside = [r for r in rows if not r["in_view"]]
@@ -145,18 +143,16 @@ def test_the_record_has_the_map_and_says_how_each_fixation_was_chosen(room5):
 
 
 def test_three_speakers_in_view_reaction_within_a_second(room3):
-    assert room3["rc"] == 0, room3["stderr"][-3000:]
     rows = turns(room3)
     report = [(r["who"], r["start"], r["reaction"], round(r["share_1.5"], 2), r["ready"]) for r in rows]
     print(report)
     assert react(rows) <= 1.0, report
-    # a turn that began before the first scored snapshot waited for the models to load (the
-    # machine's speed, not the policy's)
-    assert all(r["share_1.5"] >= 0.75 for r in rows if r["ready"]), report
+    # every turn, the first one too (it begins before the first scored snapshot: the voice's
+    # direction is the evidence then)
+    assert all(r["share_1.5"] >= 0.75 for r in rows), report
 
 
 def test_mono_the_map_finds_a_speaker_out_of_view_and_the_record_says_how(mono):
-    assert mono["rc"] == 0, mono["stderr"][-3000:]
     rows = turns(mono)
     room = mono["room"]
     fx = fixations(mono)
@@ -177,9 +173,15 @@ def test_mono_the_map_finds_a_speaker_out_of_view_and_the_record_says_how(mono):
 
 
 # ---- health: the daemon goes on with what it has --------------------------------------------------
+# On the simulated loop too (gazed.clock.run_simulated): the room's source produces on the loop, the
+# direction is estimated as each block arrives, the stand-in scorer's work costs a fixed 10 ms of
+# the clock, so when the health changes is the config's (stall_s), not the machine's.
+
+SCORE_COST_S = 0.01
+
 
 class NoFaces:
-    """A stand-in scorer: no faces, at once (the health of hearing does not need the models)."""
+    """A stand-in scorer: no faces (the health of hearing does not need the models)."""
 
     timings: dict = {}
 
@@ -191,66 +193,101 @@ class NoFaces:
 
 
 def world_daemon(tmp: Path, **sections):
+    """The demo room's daemon on the running (simulated) loop's clock, as `gazed sim` wires it."""
     from gazed import robot as robots
     from gazed.commands.run import direction_source
     from gazed.config import parse_config
     from gazed.daemon.app import Daemon
     from gazed.daemon.record import Recorder
+    from gazed.sim import ClockedWorker
     from gazed.world import open_world, world_config
 
+    clock = asyncio.get_running_loop().time
     cfg = parse_config({"attention": {"seed": 0}, **sections})
     sources, world, _ = open_world(DEMO_ROOM, cfg)
     cfg = world_config(cfg, world)
-    return Daemon(cfg, sources=sources, robot=robots.create(cfg, dry_run=True), make_scorer=NoFaces,
-                  generator=None, recorder=Recorder(None), mount="head", health_socket=str(tmp / "h.sock"),
-                  duration=PATIENCE_S, pose_listeners=[sources[0].set_pose],
-                  directions=direction_source(cfg, sources)), sources[0]
+    for s in sources:
+        s.use_clock(clock, simulated=True)
+    robot = robots.create(cfg, dry_run=True)
+    robot.use_clock(clock)
+    directions = direction_source(cfg, sources)
+    directions.clock, directions.inline = clock, True
+    d = Daemon(cfg, sources=sources, robot=robot, make_scorer=NoFaces, generator=None, recorder=Recorder(None),
+               mount="head", health_socket=str(tmp / "h.sock"), pose_listeners=[sources[0].set_pose],
+               directions=directions, clock=clock, pool=ClockedWorker(clock, lambda fn, measured_s: SCORE_COST_S))
+    return d, sources[0]
+
+
+async def within(seconds: float, pred, what: str):
+    """Step the simulated clock (10 ms) until `pred()` holds; its value and the simulated time it took.
+    AssertionError when it has not within `seconds` of simulated time."""
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    while not (v := pred()):
+        if loop.time() - t0 > seconds:
+            raise AssertionError(f"{what}: not within {seconds:g} s (simulated); last: {pred()!r}")
+        await asyncio.sleep(0.01)
+    return v, loop.time() - t0
 
 
 def test_a_misconfigured_array_degrades_health_with_the_reason(tmp_path):
-    d, _ = world_daemon(tmp_path, hearing={"mics": [[0.03, 0.03, 0.2], [0.03, -0.03, 0.2]]},
-                        motion={"controller": "baseline"})
+    from gazed.clock import run_simulated
+
     seen = {}
 
     async def main():
+        d, _ = world_daemon(tmp_path, hearing={"mics": [[0.03, 0.03, 0.2], [0.03, -0.03, 0.2]]},
+                            motion={"controller": "baseline"})
         run = asyncio.create_task(d.run())
-        h = await until(lambda: (r := d.telemetry.report())["state"] == "degraded" and r, what="degraded")
-        seen["health"] = h
-        scored = h["scoring"]["scored"]
-        await until(lambda: d.telemetry.report()["scoring"]["scored"] >= scored + 3, what="scoring goes on")
+        # the first estimate's window (window_s, 0.25 s) tells; the start-up (1 s of buffer) around it
+        seen["health"], seen["after_s"] = await within(2.0, lambda: (r := d.telemetry.report())["state"]
+                                                       == "degraded" and r, "degraded")
+        scored = seen["health"]["scoring"]["scored"]
+        seen["later"], seen["scoring_s"] = await within(
+            2.0, lambda: (r := d.telemetry.report())["scoring"]["scored"] >= scored + 3 and r, "scoring goes on")
         d.request_stop("seen")
         return await run
 
-    assert asyncio.run(main()) == 0
+    assert run_simulated(main()) == 0
+    print({k: v for k, v in seen.items() if k.endswith("_s")})
     h = seen["health"]
     assert any("the array has 2 microphones but the input gives 4 channels" in r for r in h["reasons"]), h["reasons"]
     assert h["hearing"]["doa"]["state"] == "failed" and h["hearing"]["vad"]["state"] == "on"
     assert "people" in h and h["attention"]["policy"] == "group"
+    assert seen["later"]["state"] == "degraded"               # scoring went on (2 a second), degraded
 
 
 def test_a_direction_source_that_stops_degrades_health_and_the_daemon_goes_on(tmp_path):
-    d, world = world_daemon(tmp_path, hearing={"stall_s": 1.0}, motion={"controller": "baseline"})
-    feed = world.channel_listeners[0]
+    from gazed.clock import run_simulated
+
+    stall_s = 1.0
     seen = {}
 
     async def main():
+        d, world = world_daemon(tmp_path, hearing={"stall_s": stall_s}, motion={"controller": "baseline"})
+        feed = world.channel_listeners[0]
+        state = d.telemetry.report
         run = asyncio.create_task(d.run())
-        seen["ok"] = await until(lambda: (r := d.telemetry.report())["state"] == "ok"
-                                 and r["hearing"]["doa"].get("estimates", 0) >= 3 and r, what="directions")
+        seen["ok"], _ = await within(3.0, lambda: (r := state())["state"] == "ok"
+                                     and r["hearing"]["doa"].get("estimates", 0) >= 3 and r, "directions")
         world.channel_listeners.remove(feed)           # the channels stop; the mono sound goes on
-        seen["stopped"] = await until(lambda: (r := d.telemetry.report())["state"] == "degraded" and r,
-                                      what="degraded")
+        seen["stopped"], seen["stopped_s"] = await within(stall_s + 0.5, lambda: (r := state())["state"]
+                                                          == "degraded" and r, "degraded")
         n = seen["stopped"]["scoring"]["scored"]
-        seen["meanwhile"] = await until(lambda: (r := d.telemetry.report())["scoring"]["scored"] >= n + 2 and r,
-                                        what="scoring goes on")
+        seen["meanwhile"], _ = await within(2.0, lambda: (r := state())["scoring"]["scored"] >= n + 2 and r,
+                                            "scoring goes on")
         world.channel_listeners.append(feed)           # back
-        seen["back"] = await until(lambda: (r := d.telemetry.report())["state"] == "ok" and r, what="ok again")
+        seen["back"], seen["back_s"] = await within(0.5, lambda: (r := state())["state"] == "ok" and r, "ok again")
         d.request_stop("seen")
         return await run
 
-    assert asyncio.run(main()) == 0
+    assert run_simulated(main()) == 0
+    print({k: v for k, v in seen.items() if k.endswith("_s")}, seen["stopped"]["reasons"])
     assert seen["ok"]["state"] == "ok" and seen["ok"]["hearing"]["doa"]["state"] == "running"
     stopped = seen["stopped"]
     assert any(r.startswith("hearing: the direction source stopped") for r in stopped["reasons"]), stopped["reasons"]
     assert stopped["hearing"]["doa"]["state"] == "stopped"
+    # degraded once stall_s has gone by without channels (not before), back at the next block
+    assert stall_s < seen["stopped_s"] <= stall_s + 0.5, seen["stopped_s"]
     assert seen["meanwhile"]["state"] == "degraded"          # it went on meanwhile, degraded
+    assert seen["back"]["hearing"]["doa"]["state"] == "running" and seen["back_s"] <= 0.1, seen["back_s"]
