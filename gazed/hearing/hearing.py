@@ -118,7 +118,9 @@ class Hearing:
             return "failed"
         if self._stalled():
             return "stopped"
-        last = getattr(self.directions, "last_block", None) or getattr(self.directions, "last_event", None)
+        last = getattr(self.directions, "last_block", None)
+        if last is None:                     # (0.0 is a time: a simulated clock starts there)
+            last = getattr(self.directions, "last_event", None)
         return "waiting" if last is None else "running"
 
     def _stalled(self) -> bool:
