@@ -295,6 +295,9 @@ def test_over_budget_the_likeliest_speaker_is_scored_and_every_face_in_turn(scen
         for i, snap in enumerate(_ticks(frames, scene.audio)):
             before = spy.faces_run
             res = scorer.score(snap)
+            if i > 0 and len(res) == 2 and scorer.timings["faces_run"]:
+                # new faces too wait for the budget: one now, the other (never run) first next tick
+                assert spy.faces_run - before == 1, (i, scorer.timings)
             if snap.t < 1.5:
                 continue
             assert len(res) == 2

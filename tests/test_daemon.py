@@ -1,24 +1,32 @@
-"""The whole daemon, as a user runs it: `gazed --dry-run` in a subprocess.
+"""The whole daemon on the shipped demo scene (three people, real clips: one talks with
+its own audio, the others are frozen listeners; five turns).
 
-Two replays of the shipped demo scene (three people, real clips: one talks
-with its own audio, the others are frozen listeners) with `mount = "static"`,
-checked from their `--record` files:
+How it behaves is judged in simulated time (`gazed sim`, here `helpers.simulate`: the
+same daemon and code paths on a clock that jumps, the scorer's cost charged from the
+measured profile of a slow 2-core CPU, `helpers.SLOW_CPU`): each run decides the same
+on every machine at any load, so the bounds are the product's targets, not a share of
+what a fast machine manages. Each configuration is simulated once per module:
 
-- with the product's attention (the paper's softmax(2 * scores) sampling):
-  the head is on the speaker for most of the speaking time, moves never
-  overlap, joints are recorded at >= 10 Hz; health is checked over the
-  socket while it runs;
-- with the sampling made decisive (`beta = 50`: the top face, nearly always):
-  the head is on the current speaker for most of *each* turn. The paper's
-  sampling looks at a listener now and then on purpose (p ~ 0.05-0.2 per tick
-  on this scene), and one such glance costs a 1.5 s move away and back: with
-  it a per-turn check failed 10 runs in 24 (README), so the per-turn claim
-  is made about the pipeline -- perception, attention, motion, robot -- and
-  not about the dice.
- Then a second run (no
-`--source`: the machine has no camera or microphone, so `--dry-run` plays the
-demo by itself and says so) is stopped with SIGTERM mid-run. Then each bad
-input: one line, exit status 2.
+- the product's attention (the paper's softmax(2 * scores) sampling), `mount =
+  "static"`: the head is on the speaker for most of the speaking time, moves never
+  overlap, every tick is scored on time on that CPU;
+- the sampling made decisive (`beta = 50`: the top face, nearly always): the head is
+  on the current speaker for most of *each* turn. The paper's sampling looks at a
+  listener now and then on purpose (p ~ 0.05-0.2 per tick on this scene), and one
+  such glance costs a 1.5 s move away and back: with it a per-turn check failed 10
+  real-time runs in 24 (README), so the per-turn claim is made about the pipeline --
+  perception, attention, motion, robot -- and not about the dice;
+- the same through the simulated head camera (`virtual_head`, mount "head"): the
+  paper's closed loop, on the slow CPU;
+- ticks every 40 ms on the slow CPU: late and dropped, never queued.
+
+What needs the wall clock runs in real time: one `gazed --dry-run --source
+demo_scene.mp4` subprocess (the paper's policy, static mount: health over the socket
+while it runs, the record's rates and shapes, the end of the input); a run without
+`--source` (no camera or microphone here: `--dry-run` plays the demo by itself and
+says so) stopped with SIGTERM mid-run under a fake systemd; SIGINT; each bad input (one
+line, exit status 2); a live camera lost mid-run. Their bounds are the real-time
+targets (joints at >= 10 Hz, a stop within 2 s) or what the same run measured.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -44,30 +53,37 @@ from gazed.daemon.observer import Observer
 from gazed.frames import AudioChunk, Snapshot, VideoFrame
 from gazed.health.client import NoAnswer, query
 from gazed.paths import ASSETS_DIR
-from helpers import PATIENCE_S, raw_request, sigterm, until, wait_until, write_toml
+from helpers import PATIENCE_S, SLOW_CPU, raw_request, sigterm, simulate, until, wait_until, write_toml
 
 SCENE = ASSETS_DIR / "demo_scene.mp4"
 TRUTH = ASSETS_DIR / "demo_scene.json"
 REACTION_S = 2.5          # 1 s buffer + a tick + a trajectory already under way
 WITHIN_DEG = 10.0
 MOST = 0.75               # fraction of each turn (after the allowance) on the speaker
-MOST_SAMPLED = 0.5        # ... of all turns together, with the paper's sampling (seen over 24 runs:
-                          # 0.74-1.0; a random choice among the three would give about 1/3)
+MOST_SAMPLED = 0.5        # ... of all turns together, with the paper's sampling (seen over 24 real-time
+                          # runs: 0.74-1.0; a random choice among the three would give about 1/3)
 DECISIVE = {"beta": 50.0}  # softmax(50 * scores): the top face unless two are within ~0.05
+HEAD_CAMERA = {"mount": "auto", "virtual_head": True}   # the file seen through the simulated head's camera
+INTERVAL_S = 0.5          # [asd] interval_s, the product's default (the paper's 2 scores a second)
 
 pytestmark = pytest.mark.slow
 
 
-def write_config(tmp: Path, **sections) -> Path:
+def config_sections(tmp: Path, **sections) -> dict[str, dict]:
     # mount "static": the issue's test setting (a file's people do not move with the head).
     # Everything else is the product's default, but the attention is the paper's (softmax
     # sampling, also in silence: `policy = "paper"`; the default "group" policy is
-    # tests/test_attention_world.py's); the seed only makes a failure reproducible.
+    # tests/test_attention_world.py's); the seed makes a real-time failure reproducible and
+    # a simulated run the same every time.
     cfg = {"camera": {"mount": "static"}, "attention": {"seed": 0, "policy": "paper"},
            "health": {"socket": str(tmp / "gazed.sock"), "status_interval_s": 2.0}}
     for k, v in sections.items():
         cfg.setdefault(k, {}).update(v)
-    return write_toml(tmp / "config.toml", cfg)
+    return cfg
+
+
+def write_config(tmp: Path, **sections) -> Path:
+    return write_toml(tmp / "config.toml", config_sections(tmp, **sections))
 
 
 def start(args, tmp: Path, extra_env: dict | None = None) -> subprocess.Popen:
@@ -100,6 +116,207 @@ def read_record(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
+def on_speaker(record: list[dict]) -> list[tuple[int, float, np.ndarray]]:
+    """Per speaking turn: (speaker, its yaw, on-speaker flags of the joint samples after the allowance)."""
+    truth = json.loads(TRUTH.read_text())
+    w, h = truth["size"]
+    joints = np.array([(r["t"], r["yaw"]) for r in record if r["type"] == "joints"])
+    out = []
+    for turn in truth["turns"]:
+        if turn["speaker"] is None:
+            continue
+        x1, y1, x2, y2 = turn["box"]
+        want = pixel_to_angles((x1 + x2) / 2, (y1 + y2) / 2, w, h, 90.0)[0]
+        sel = (joints[:, 0] >= turn["start"] + REACTION_S) & (joints[:, 0] < turn["end"])
+        assert sel.sum() >= 10, f"too few joint samples in turn {turn}"
+        out.append((turn["speaker"], round(want, 1), np.abs(joints[sel, 1] - want) <= WITHIN_DEG))
+    assert len(out) == 5
+    return out
+
+
+def per_turn(record: list[dict]) -> list[tuple[int, float, float]]:
+    """(speaker, its yaw, share of the turn after the allowance with the head on it) per turn."""
+    return [(who, yaw, round(float(on.mean()), 2)) for who, yaw, on in on_speaker(record)]
+
+
+def check_moves(rec: list[dict], at_least: int) -> None:
+    """Moves never overlap, each ends, and each goes to the fixation decided just before it."""
+    moves = [r for r in rec if r["type"] == "move"]
+    open_ = False
+    for m in moves:
+        if m["event"] == "start":
+            assert not open_, f"a move started before the last one ended: {m}"
+            open_ = True
+        elif m["event"] == "end":
+            assert open_, m
+            open_ = False
+    assert not open_, "the last move never ended"
+    starts = [m for m in moves if m["event"] == "start"]
+    assert len(starts) >= at_least, starts
+    fixes = [r for r in rec if r["type"] == "fixation"]
+    assert fixes and all({"t", "face_id", "yaw", "pitch"} <= set(f) for f in fixes)
+    # each move goes to the fixation decided just before it (absolute target, degrees)
+    for s in starts:
+        f = max((f for f in fixes if f["t"] <= s["t"]), key=lambda f: f["t"])
+        assert s["to"][0] == pytest.approx(f["yaw"], abs=0.1)
+        assert s["trajectory"]["yaw"][0] == pytest.approx(s["from"][0], abs=0.01)
+
+
+# ---- simulated time: how the daemon behaves -----------------------------------------------
+
+class Seen(Observer):
+    """What the daemon tells an observer: each scored snapshot, the ticks not scored on
+    time (by kind), and why it stopped."""
+
+    def __init__(self) -> None:
+        self.scored: list[ev.Scored] = []
+        self.ticks: Counter[str] = Counter()
+        self.stops: list[str] = []
+
+    def on_scored(self, e: ev.Scored) -> None:
+        self.scored.append(e)
+
+    def on_tick(self, e: ev.Tick) -> None:
+        self.ticks[e.kind] += e.n
+
+    def on_stop_requested(self, e: ev.StopRequested) -> None:
+        self.stops.append(e.reason)
+
+
+def run_sim(tmp: Path, *, cost: Path = SLOW_CPU, duration: float | None = None, at=(), **sections) -> dict:
+    """The demo scene through the daemon on simulated time (the whole file unless `duration`),
+    the scorer's work charged at `cost`: its record, the daemon, its telemetry, what it emitted."""
+    assert SCENE.exists() and TRUTH.exists(), "the shipped demo scene is missing"
+    seen = Seen()
+    got = {}
+
+    def attach(d) -> None:
+        got["daemon"] = d
+        d.observers.add(seen)
+
+    rec = simulate(tmp, source=SCENE, sections=config_sections(tmp, **sections), cost=cost, duration=duration,
+                   at=((0.0, attach), *at))
+    d = got["daemon"]
+    return {"record": rec, "daemon": d, "summary": d.telemetry.summary(), "report": d.telemetry.report(),
+            "seen": seen}
+
+
+@pytest.fixture(scope="module")
+def sim_paper(tmp_path_factory):
+    """The product's attention: the paper's sampling; a static camera."""
+    return run_sim(tmp_path_factory.mktemp("sim_paper"))
+
+
+@pytest.fixture(scope="module")
+def sim_decisive(tmp_path_factory):
+    return run_sim(tmp_path_factory.mktemp("sim_decisive"), attention=DECISIVE)
+
+
+@pytest.fixture(scope="module")
+def sim_head_camera(tmp_path_factory):
+    """The paper's set-up, closed loop: the file seen through the simulated head's camera
+    (`virtual_head`, so `mount` "auto" means "head"): every move shifts every face."""
+    return run_sim(tmp_path_factory.mktemp("sim_head"), attention=DECISIVE, camera=HEAD_CAMERA)
+
+
+SIMS = ("sim_paper", "sim_decisive", "sim_head_camera")
+
+
+@pytest.mark.parametrize("sim", SIMS)
+def test_a_simulated_run_plays_the_whole_scene(sim, request):
+    r = request.getfixturevalue(sim)
+    assert r["seen"].stops == ["end of the input"]
+    assert not r["seen"].ticks.get("stale") and not r["daemon"].telemetry.score_errors
+    assert r["summary"]["frames_dropped"] == 0             # decoding takes no simulated time
+    assert 25.0 <= r["summary"]["ran_s"] <= 25.0 + 2.0     # the scene, then the last move's drain
+
+
+def test_head_follows_each_speaker(sim_decisive):
+    report = per_turn(sim_decisive["record"])
+    assert all(frac >= MOST for _, _, frac in report), report
+
+
+def test_a_head_mounted_camera_follows_each_speaker_and_keeps_its_tracks(sim_head_camera):
+    r = sim_head_camera
+    assert r["daemon"].mount == "head" and r["report"]["source"].endswith("through the simulated head camera")
+    report = per_turn(r["record"])
+    assert all(frac >= MOST for _, _, frac in report), report
+    # tracks follow the faces through the head's moves: three people, and a new id only when
+    # one comes back into view (at +-28 deg of yaw the far one is outside the 90 deg picture);
+    # without the head-pose compensation this run made 26 tracks (in real time); with the
+    # poses 0.5 s off (`[camera] latency_s = 0.5`) 31, and one turn fell to 0.38
+    ids = {f["id"] for x in r["record"] if x["type"] == "faces" for f in x["faces"]}
+    assert 3 <= len(ids) <= 8, sorted(ids)
+
+
+def test_head_is_mostly_on_the_speaker_with_the_papers_sampling(sim_paper):
+    turns = on_speaker(sim_paper["record"])
+    overall = float(np.concatenate([on for _, _, on in turns]).mean())
+    assert overall >= MOST_SAMPLED, per_turn(sim_paper["record"])
+
+
+@pytest.mark.parametrize("sim", SIMS)
+def test_moves_never_overlap_and_fixations_are_recorded(sim, request):
+    check_moves(request.getfixturevalue(sim)["record"], at_least=5)   # five turns, each a new speaker
+
+
+@pytest.mark.parametrize("sim", SIMS)
+def test_every_tick_is_scored_on_time_on_the_slow_cpu(sim, request):
+    """The slow 2-core CPU's profile scores a tick (three faces) within the interval: two
+    scores a second, none late or dropped, each in the record with its three faces."""
+    r = request.getfixturevalue(sim)
+    seen, summary = r["seen"], r["summary"]
+    assert not seen.ticks, seen.ticks                      # no tick late, dropped or missed
+    starts = [e.t - e.latency_s for e in seen.scored]      # when each scoring began (media time)
+    assert np.allclose(np.diff(starts), INTERVAL_S, atol=1e-6), np.diff(starts)
+    assert all(e.latency_s < INTERVAL_S for e in seen.scored)
+    assert summary["scored"] == len(seen.scored) >= (25.0 - 1.0) / INTERVAL_S - 1   # from the full buffer on
+    faces = [x for x in r["record"] if x["type"] == "faces"]
+    assert len(faces) == summary["scored"]
+    # three faces every tick (the head camera loses the far one while the head is turned to
+    # the other side: at +-28 deg of yaw it is outside the 90 deg picture), each rescored
+    # every tick: the model's cost of all of them fits the budget
+    seen_at_least = 3 if r["daemon"].mount == "static" else 2
+    assert all(3 >= len(x["faces"]) >= seen_at_least for x in faces), [len(x["faces"]) for x in faces]
+    assert not [f for x in faces for f in x["faces"] if f.get("fresh") is False or f.get("heard") is False]
+
+
+def test_busy_worker_drops_snapshots_instead_of_queueing(tmp_path):
+    """Ticks every 40 ms on the slow CPU's profile, where one face and a detected frame cost
+    2-3 intervals: a tick due while the worker is busy waits (late) and is scored the moment
+    the worker is free, with the buffer as it is then; one more due meanwhile is dropped and
+    counted. Only one snapshot is ever in flight, and what is scored is fresh."""
+    interval, dur, step = 0.04, 4.0, 0.005
+    peak = []
+    sample = tuple((k * step, lambda d: peak.append(d.in_flight)) for k in range(int(dur / step)))
+    r = run_sim(tmp_path, duration=dur, at=sample, asd={"interval_s": interval})
+    summary, seen = r["summary"], r["seen"]                # what `gazed bench daemon` prints; the events
+    assert max(peak) == 1
+    scored = seen.scored
+    assert summary["scored"] == len(scored) > (dur - 1.0) / 0.2          # ~1 a face's scoring (<0.2 s)
+    assert summary["dropped_snapshots"] > summary["scored"]
+    # every scoring but the first began from a tick that came due while the worker was busy
+    # (at the end one more may be under way, its result dropped by the stop, and one waiting)
+    assert len(scored) - 1 <= summary["late_ticks"] == seen.ticks["late"] <= len(scored) + 1
+    lat = [e.latency_s for e in scored]
+    own = [e.timings["total"] / 1000 for e in scored]
+    assert min(lat) > interval                             # the premise: a tick costs more than the interval
+    # beyond the scorer's own time a snapshot waits for nothing (a queue would make this grow,
+    # tick after tick, by what a scoring costs over the 40 ms)
+    assert max(x - y for x, y in zip(lat, own)) < 1e-6
+    # ... and the worker is never idle while a tick waits: each scoring begins as the last one ends
+    starts = np.array([e.t - e.latency_s for e in scored])
+    ends = np.array([e.t for e in scored])
+    assert np.allclose(starts[1:], ends[:-1], atol=1e-6)
+    # what is scored is fresh: the snapshot's newest frame is the one in when its scoring began
+    age = starts - np.array([e.snapshot_t for e in scored])
+    assert age.min() >= -1e-6 and age.max() < 1 / 25 + 1e-6, age
+    faces = [x for x in r["record"] if x["type"] == "faces"]
+    assert len(faces) == summary["scored"]
+
+
+# ---- real time: one run of the demo, as a user runs it -------------------------------------
+
 def run_replay(tmp: Path, **sections) -> dict:
     """Run the demo scene through the daemon once; collect record, health, console."""
     assert SCENE.exists() and TRUTH.exists(), "the shipped demo scene is missing"
@@ -127,39 +344,8 @@ def run_replay(tmp: Path, **sections) -> dict:
 
 @pytest.fixture(scope="module")
 def replay(tmp_path_factory):
-    """The product's attention: the paper's sampling."""
+    """The product's attention (the paper's sampling), in real time."""
     return run_replay(tmp_path_factory.mktemp("replay"))
-
-
-@pytest.fixture(scope="module")
-def replay_decisive(tmp_path_factory):
-    return run_replay(tmp_path_factory.mktemp("replay_decisive"), attention=DECISIVE)
-
-
-@pytest.fixture(scope="module")
-def replay_head_camera(tmp_path_factory):
-    """The paper's set-up, closed loop: the file seen through the simulated head's camera
-    (`virtual_head`, so `mount` "auto" means "head"): every move shifts every face."""
-    return run_replay(tmp_path_factory.mktemp("replay_head"), attention=DECISIVE,
-                      camera={"mount": "auto", "virtual_head": True})
-
-
-def on_speaker(replay: dict) -> list[tuple[int, float, np.ndarray]]:
-    """Per speaking turn: (speaker, its yaw, on-speaker flags of the joint samples after the allowance)."""
-    truth, rec = replay["truth"], replay["record"]
-    w, h = truth["size"]
-    joints = np.array([(r["t"], r["yaw"]) for r in rec if r["type"] == "joints"])
-    out = []
-    for turn in truth["turns"]:
-        if turn["speaker"] is None:
-            continue
-        x1, y1, x2, y2 = turn["box"]
-        want = pixel_to_angles((x1 + x2) / 2, (y1 + y2) / 2, w, h, 90.0)[0]
-        sel = (joints[:, 0] >= turn["start"] + REACTION_S) & (joints[:, 0] < turn["end"])
-        assert sel.sum() >= 10, f"too few joint samples in turn {turn}"
-        out.append((turn["speaker"], round(want, 1), np.abs(joints[sel, 1] - want) <= WITHIN_DEG))
-    assert len(out) == 5
-    return out
 
 
 def test_replay_ran_to_the_end_cleanly(replay):
@@ -167,53 +353,9 @@ def test_replay_ran_to_the_end_cleanly(replay):
     assert not replay["sock"].exists()                       # socket removed on exit
     assert "Traceback" not in replay["stderr"]
     assert "end of the input" in replay["stderr"]
-
-
-def test_head_follows_each_speaker(replay_decisive):
-    assert replay_decisive["rc"] == 0, replay_decisive["stderr"][-2000:]
-    report = [(who, yaw, round(float(on.mean()), 2)) for who, yaw, on in on_speaker(replay_decisive)]
-    assert all(frac >= MOST for _, _, frac in report), report
-
-
-def test_a_head_mounted_camera_follows_each_speaker_and_keeps_its_tracks(replay_head_camera):
-    r = replay_head_camera
-    assert r["rc"] == 0, r["stderr"][-2000:]
-    assert "simulated head camera" in r["stderr"] and "camera mount head" in r["stderr"]
-    report = [(who, yaw, round(float(on.mean()), 2)) for who, yaw, on in on_speaker(r)]
-    assert all(frac >= MOST for _, _, frac in report), report
-    # tracks follow the faces through the head's moves: three people, and a new id only when
-    # one comes back into view (at +-28 deg of yaw the far one is outside the 90 deg picture);
-    # without the head-pose compensation this run made 26 tracks
-    ids = {f["id"] for x in r["record"] if x["type"] == "faces" for f in x["faces"]}
-    assert 3 <= len(ids) <= 8, sorted(ids)
-
-
-def test_head_is_mostly_on_the_speaker_with_the_papers_sampling(replay):
-    turns = on_speaker(replay)
-    overall = float(np.concatenate([on for _, _, on in turns]).mean())
-    assert overall >= MOST_SAMPLED, [(who, yaw, round(float(on.mean()), 2)) for who, yaw, on in turns]
-
-
-def test_moves_never_overlap_and_fixations_are_recorded(replay):
-    rec = replay["record"]
-    moves = [r for r in rec if r["type"] == "move"]
-    open_ = False
-    for m in moves:
-        if m["event"] == "start":
-            assert not open_, "a move started before the last one ended"
-            open_ = True
-        elif m["event"] == "end":
-            assert open_
-            open_ = False
-    starts = [m for m in moves if m["event"] == "start"]
-    assert len(starts) >= 4                                   # five turns, five speakers in order
-    fixes = [r for r in rec if r["type"] == "fixation"]
-    assert fixes and all({"t", "face_id", "yaw", "pitch"} <= set(f) for f in fixes)
-    # each move goes to the fixation decided just before it (absolute target, degrees)
-    for s in starts:
-        f = max((f for f in fixes if f["t"] <= s["t"]), key=lambda f: f["t"])
-        assert s["to"][0] == pytest.approx(f["yaw"], abs=0.1)
-        assert s["trajectory"]["yaw"][0] == pytest.approx(s["from"][0], abs=0.01)
+    # on any machine, however fast: one move at a time, each to the fixation just decided
+    # (how many, and whether to the speaker, is the simulated runs' to judge)
+    check_moves(replay["record"], at_least=1)
 
 
 def test_record_rates_and_shapes(replay):
@@ -222,10 +364,12 @@ def test_record_rates_and_shapes(replay):
     joints = [r for r in rec if r["type"] == "joints"]
     span = joints[-1]["t"] - joints[0]["t"]
     assert span > truth["duration"] - 3
-    assert len(joints) / span >= 10.0
+    assert len(joints) / span >= 10.0                        # the 20 Hz sampler, whatever the scorer does
     assert max(np.diff([j["t"] for j in joints])) < 0.5
     faces = [r for r in rec if r["type"] == "faces"]
-    assert len(faces) / span > 1.5                            # ~2 scored snapshots a second
+    # every snapshot this run scored is in the record (as many as it scored by its later health
+    # reply, at least), and no more than one a tick
+    assert replay["health_later"]["scoring"]["scored"] <= len(faces) <= span / INTERVAL_S + 2
     assert all(isinstance(f["faces"], list) for f in faces)
     three = [f for f in faces if len(f["faces"]) == 3]
     assert len(three) > 0.8 * len(faces)
@@ -245,9 +389,18 @@ def test_health_while_running(replay):
     assert replay["mode"] == 0o600
     later = replay["health_later"]
     assert later["state"] == "ok"
-    assert later["scoring"]["rate_hz"] > 1.5
-    assert later["scoring"]["latency_ms"]["p95"] is not None
-    assert {"dropped_snapshots", "scored"} <= set(later["scoring"])
+    s0, s1 = h["scoring"], later["scoring"]
+    assert {"dropped_snapshots", "late_ticks", "scored"} <= set(s1)
+    # every tick between the two replies is accounted for, however fast this machine scores:
+    # scored (late ones too, once the worker was free), or counted dropped (or skipped as
+    # stale); +-1 for where the replies fall between ticks, +-2 for a scoring under way and
+    # a tick waiting for it at the first reply
+    ticks = (later["uptime_s"] - h["uptime_s"]) / INTERVAL_S
+    counted = sum(s1[k] - s0[k] for k in ("scored", "dropped_snapshots", "stale_skipped"))
+    assert abs(counted - ticks) <= 3, (counted, ticks, s0, s1)
+    # the rate it reports is this run's own: never more than one score a tick (+ the window's edge)
+    assert 0 < s1["rate_hz"] <= 1 / INTERVAL_S + 0.5, s1
+    assert s1["latency_ms"]["p95"] is not None
     assert "skipped_fixations" in later["motion"]
     assert "error" in replay["bad"] and "error" in replay["huge"]
 
@@ -423,18 +576,7 @@ def test_bad_inputs(tmp_path):
                               "--record", str(tmp_path / "missing" / "r.jsonl")], tmp_path), "--record")
 
 
-# ---- in-process: the real-time policies ---------------------------------------------------
-
-def build(tmp: Path, duration: float, **sections):
-    import argparse
-
-    from gazed.commands.run import build_daemon
-    from gazed.config import load_config
-
-    cfg = load_config(write_config(tmp, **sections))
-    args = argparse.Namespace(dry_run=True, source=str(SCENE), record=str(tmp / "r.jsonl"), duration=duration)
-    return build_daemon(args, cfg)
-
+# ---- in-process, real time: what the daemon hands its scorer; a live camera lost -------------
 
 def build_on(tmp: Path, sources, duration: float, **sections):
     """`build`, wired as `gazed --dry-run` wires it, but on the given capture sources."""
@@ -467,45 +609,6 @@ def run_sampling(daemon, sample, period: float) -> int:
             w.cancel()
 
     return asyncio.run(main())
-
-
-class Scores(Observer):
-    """What the daemon tells an observer of each scored snapshot (`events.Scored`)."""
-
-    def __init__(self) -> None:
-        self.scored: list[ev.Scored] = []
-
-    def on_scored(self, e: ev.Scored) -> None:
-        self.scored.append(e)
-
-
-def test_busy_worker_drops_snapshots_instead_of_queueing(tmp_path):
-    """Ticks every 40 ms, far faster than a snapshot can be scored: the extra ones are
-    dropped and counted, only one is ever in flight, and what is scored is fresh.
-    Run until 20 snapshots are scored, however long the scorer takes on this machine."""
-
-    d = build(tmp_path, PATIENCE_S, asd={"interval_s": 0.04})
-    seen = d.observers.add(Scores())
-    peak = []
-
-    def sample():
-        peak.append(d.in_flight)
-        scoring = d.telemetry.report()["scoring"]          # what `gazed health` says
-        if scoring["scored"] >= 20 and scoring["dropped_snapshots"] > scoring["scored"]:
-            d.request_stop("enough ticks seen")
-
-    assert run_sampling(d, sample, 0.005) == 0
-    summary = d.telemetry.summary()                         # what `gazed bench daemon` prints
-    assert max(peak) == 1
-    assert summary["dropped_snapshots"] > summary["scored"] > 3
-    lat = [e.latency_s for e in seen.scored]
-    own = [e.timings["total"] / 1000 for e in seen.scored if "total" in e.timings]
-    assert len(lat) == len(own)
-    # beyond the scorer's own time (whatever this machine makes of it), a snapshot waits for
-    # nothing; a queue would make this grow tick after tick (by 40 ms less than a scoring)
-    assert max(x - y for x, y in zip(lat, own)) < 0.5
-    faces = [r for r in read_record(tmp_path / "r.jsonl") if r["type"] == "faces"]
-    assert len(faces) == summary["scored"]
 
 
 class PausedReplay(Source):
@@ -643,16 +746,16 @@ def test_a_camera_lost_mid_run_degrades_the_daemon_and_is_reopened(tmp_path):
 
         def rearm(self):
             super().rearm()
-            self._wall0 = None                      # the replay starts over, on the live clock
+            self._t0 = None                      # the replay starts over, on the live clock
 
         def emit_frame(self, frame):
             if self.lost_at is None and frame.t > 3.0:
                 self.lost_at = time.monotonic()
                 raise DeviceError("camera 0 stopped delivering frames")
-            super().emit_frame(type(frame)(frame.t + self._wall0, frame.image, frame.index))
+            super().emit_frame(type(frame)(frame.t + self._t0, frame.image, frame.index))
 
         def emit_audio(self, chunk):
-            super().emit_audio(type(chunk)(chunk.t + self._wall0, chunk.samples, chunk.rate))
+            super().emit_audio(type(chunk)(chunk.t + self._t0, chunk.samples, chunk.rate))
 
     cam = FlakyCamera()
     cam.open()

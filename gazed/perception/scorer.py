@@ -34,8 +34,9 @@ model on everything):
   slow CPU, another process on a core) runs the model on as many faces as fit:
   the likeliest speakers first, and each other face once its last scores are
   old enough (`AGE_BONUS`), so every face is rescored in turn; a face not run
-  keeps its last scores (`fresh=False`). The cost is predicted from the
-  measured cost of past ticks;
+  keeps its last scores (`fresh=False`), and a new face not run yet (more new
+  faces than fit) is `SILENT_LOGIT` until the next tick, where it comes first.
+  The cost is predicted from the measured cost of past ticks;
 - while other processes keep a core busy (`gazed.hardware.OtherLoad`), the
   model's threads do not spin (a spinning thread fights that process for its
   core and the tick gets slower, not faster).
@@ -328,9 +329,11 @@ class SpeakerScorer:
                 s = np.asarray(scores[tr.id], dtype=np.float64)
                 face = FaceScore(tr.id, box, float(s[-1]), tuple(float(v) for v in s), frames_now[T - len(s):])
                 self._last_run[tr.id] = (self._tick, face)
-            else:
+            elif tr.id in self._last_run:
                 last = self._last_run[tr.id][1]
                 face = FaceScore(tr.id, box, last.score, last.frame_scores, last.frames, fresh=False)
+            else:                              # new, and over the budget: not scored yet (next tick, first)
+                face = FaceScore(tr.id, box, SILENT_LOGIT, (SILENT_LOGIT,) * T, frames_now, fresh=False)
             out.append(face)
         self._finish(tm, t_start, n_new, out, level, faces_run=len(crops), detected=detected)
         if load is not None:
@@ -354,9 +357,11 @@ class SpeakerScorer:
             recent = face.frame_scores[-max(1, self.buffer_frames // 2):]
             return float(np.mean(recent)) + AGE_BONUS * (self._tick - tick)
 
+        # never-run tracks come first, but within the budget too: on a CPU far behind, running every
+        # new face at once makes the tick dearer still, the gap to the next one grows past a track's
+        # life and every face is new again (a spiral); the rest wait for the next tick, unscored
         ranked = sorted(live, key=priority, reverse=True)
-        must = [tr.id for tr in ranked if tr.id not in self._last_run]
-        return set(must) | {tr.id for tr in ranked[:k]}
+        return {tr.id for tr in ranked[:k]}
 
     def _finish(self, tm: dict[str, float], t_start: float, n_new: int, out: list[FaceScore],
                 level: float, faces_run: int, detected: int) -> None:
