@@ -9,7 +9,20 @@ import pytest
 
 from gazed.errors import GazedError
 from gazed.paths import REPO_ROOT
-from gazed.perception.faces import Detection, FaceDetector, FaceFinder, iou, nms, tile_grid
+from gazed.perception.faces import (
+    CONTAINMENT,
+    CUT_MARGIN,
+    NMS_IOU,
+    Detection,
+    FaceDetector,
+    FaceFinder,
+    containment,
+    inner_edges,
+    iou,
+    nms,
+    reaches,
+    tile_grid,
+)
 from gazed.perception.media import read_clip
 
 if str(REPO_ROOT) not in sys.path:
@@ -106,3 +119,111 @@ def test_finder_rescans_everything_when_a_tracked_face_is_lost(test_set):
         assert all(any(iou(b.box, d.box) >= 0.5 for d in found) for b in every_pass)
     finally:
         finder.close()
+
+
+# ---- one face, one box (issue 18) ---------------------------------------------------------------
+ISSUE_FACE = (67, 171, 116, 221)       # the face of the person at +35 deg, at the picture's edge
+ISSUE_PIECE = (80, 203, 103, 227)      # a box inside it, found as a face of its own: a second track
+
+
+def test_containment_sees_a_small_box_inside_a_face_where_iou_does_not():
+    assert iou(ISSUE_FACE, ISSUE_PIECE) < NMS_IOU                 # why IoU suppression kept both
+    assert containment(ISSUE_FACE, ISSUE_PIECE) == pytest.approx(23 * 18 / (23 * 24))   # 0.75
+    assert containment(ISSUE_PIECE, ISSUE_FACE) == containment(ISSUE_FACE, ISSUE_PIECE)
+    assert containment((0, 0, 10, 10), (2, 2, 8, 8)) == 1.0           # wholly inside, however small
+    assert containment((0, 0, 10, 10), (10, 0, 20, 10)) == 0.0        # touching
+    assert containment((0, 0, 10, 10), (20, 20, 30, 30)) == 0.0
+    assert containment((0, 0, 10, 10), (5, 5, 5, 5)) == 0.0           # empty
+    assert 0.6 <= CONTAINMENT <= 0.7
+
+
+def test_nms_keeps_one_box_for_a_face_with_a_box_inside_it():
+    face, piece = Detection(ISSUE_FACE, 0.9), Detection(ISSUE_PIECE, 0.6)
+    assert nms([piece, face]) == [face]
+    assert nms([face, piece], threshold=NMS_IOU, contain=1.01) == [face, piece]   # IoU alone: both
+    # two people side by side stay two, even with their boxes overlapping
+    left, right = Detection((100, 100, 150, 150), 0.9), Detection((140, 100, 190, 150), 0.8)
+    assert nms([right, left]) == [left, right]
+
+
+def test_a_box_cut_by_a_tile_yields_to_the_face_found_whole():
+    whole = Detection((52, 126, 145, 219), 0.8)              # the whole-frame pass's face
+    under = Detection((81, 202, 117, 237), 0.56, cut=True)   # below the lower tiles' top edge (y 206)
+    assert containment(whole.box, under.box) < CONTAINMENT  # no box measure tells it from a neighbour
+    assert nms([under, whole]) == [whole]
+    assert nms([Detection(under.box, 0.99, cut=True), whole]) == [whole]      # even more confident
+    alone = Detection((300, 200, 330, 230), 0.7, cut=True)   # a face only a tile saw (cut) stays
+    assert nms([alone, whole]) == [whole, alone]
+
+
+def test_inner_edges_are_the_tile_edges_inside_the_picture():
+    assert inner_edges((0, 206, 366, 480), 640, 480) == (False, True, True, False)
+    assert inner_edges((274, 0, 640, 274), 640, 480) == (True, False, False, True)
+    assert inner_edges((0, 0, 640, 480), 640, 480) == (False, False, False, False)
+    edges, size = (False, True, True, False), (366, 274)
+    assert reaches((10, 0, 40, 30), size, edges)                          # boxed up to the cut
+    assert reaches((10, -8, 40, 30), size, edges)                         # across it
+    assert reaches((10, 4, 40, 34), size, edges, CUT_MARGIN * 30)         # a few px from it
+    assert reaches((340, 40, 366, 70), size, edges)                       # the right (inner) edge
+    assert not reaches((10, 40, 40, 70), size, edges, CUT_MARGIN * 30)
+    assert not reaches((0, 40, 30, 70), size, edges)                      # the picture's own edge
+
+
+def _room_across_the_tiles(path: Path, clip: str, height: float, pitch: float) -> Path:
+    """Three people, one at +35 deg in a 90 deg view whose face lies across the 2x2 tiles' border
+    (y 206): the lower tile found the part under it as a face of its own (issue 18)."""
+    clips = REPO_ROOT / "gazed" / "assets" / "demo_room"
+    others = [c for c in "abcd" if c != clip][:2]
+    text = "duration_s = 10.0\n[camera]\nhfov_deg = 90.0\n"
+    for name, c, yaw, p in (("A", clip, 35.0, pitch), ("B", others[0], 5.0, 0.0), ("C", others[1], -25.0, 0.0)):
+        text += (f'[[person]]\nname = "{name}"\nclip = "{clips / (c + ".mp4")}"\nyaw_deg = {yaw}\n'
+                 f"pitch_deg = {p}\nface_height_deg = {height}\n")
+    path.write_text(text + '[[turn]]\nperson = "B"\nstart_s = 0.0\nend_s = 10.0\n')
+    return path
+
+
+@pytest.mark.parametrize("clip, height, pitch", [("b", 12.0, -6.0), ("c", 20.0, -10.0)])
+def test_one_face_per_person_in_world_frames_and_the_first_scored_snapshots(tmp_path, clip, height, pitch):
+    """The rooms where the first scored snapshot had 4 faces for 3 people (a second track on the
+    face at +35 deg): every pass of the finder, and the scorer's first ticks, give one each."""
+    from gazed.config import Config
+    from gazed.frames import Snapshot, VideoFrame
+    from gazed.perception.scorer import SpeakerScorer
+    from gazed.world.room import load_room
+    from gazed.world.world import World
+
+    world = World(load_room(_room_across_the_tiles(tmp_path / "room.toml", clip, height, pitch)))
+    cam = world.camera
+    people = [v.centre for v in world.in_view((0.0, 0.0))]
+    assert len(people) == 3
+
+    def one_each(boxes) -> bool:
+        """As many boxes as people, each nearest to a different person."""
+        nearest = {min(range(3), key=lambda i: np.hypot((b[0] + b[2]) / 2 - people[i][0],
+                                                         (b[1] + b[3]) / 2 - people[i][1])) for b in boxes}
+        return len(boxes) == 3 and len(nearest) == 3
+
+    image = world.frame(0.0, (0.0, 0.0))
+    with FaceDetector(MODELS, "full_range", tiles=(2, 2)) as tiled:
+        assert one_each([d.box for d in tiled.detect(image)])
+    # the daemon's scorer over 30 fps world frames, 1 s buffers every 0.5 s (silent: the ASD model
+    # is not run, faces are still detected and tracked)
+    cfg = Config()
+    scorer = SpeakerScorer(MODELS, cfg.asd, cfg.faces, model=object(), realtime=True, hfov_deg=cam.hfov_deg)
+    try:
+        first = scorer.finder.find(image)
+        assert one_each([d.box for d in first]), first
+        assert one_each([d.box for d in scorer.finder.find(image, [d.box for d in first])])
+        scorer.reset()
+        ids: set[int] = set()
+        for tick in range(3):
+            last = int(round((1.0 + 0.5 * tick) * cam.fps))
+            frames = tuple(VideoFrame(i / cam.fps, world.frame(i / cam.fps, (0.0, 0.0)), i)
+                           for i in range(last - int(cam.fps) + 1, last + 1))
+            snap = Snapshot(frames, np.zeros(16000, np.int16), frames[0].t, 16000, ((0.0, 0.0),) * len(frames))
+            faces = scorer.score(snap)
+            assert one_each([f.box for f in faces]), (tick, [(f.track_id, [round(v) for v in f.box]) for f in faces])
+            ids |= {f.track_id for f in faces}
+        assert len(ids) == 3, ids                                      # no second track on a face
+    finally:
+        scorer.close()

@@ -368,10 +368,12 @@ NEAR = 0.05              # a face within this fraction of the width of where the
 STILL_DEG = 0.5          # faces are checked where the head moved less than this within +-0.25 s
 
 
-def faces_against_geometry(record: list[dict], world: World, relative: bool) -> dict[str, int]:
+def faces_against_geometry(record: list[dict], world: World, relative: bool) -> dict:
     """Every fresh face of every `faces` line taken while the head was still, against the people
     `world.in_view` puts in the picture at the recorded joints (relative to the first reading for
-    a dry run: the world's poses are the head's since the start; absolute for the fake Nao)."""
+    a dry run: the world's poses are the head's since the start; absolute for the fake Nao).
+    The counts, and under "unplaced" one line per face not placed saying where it was and why
+    it may not have been (`_unplaced`)."""
     joints = np.array([(r["t"], r["yaw"], r["pitch"]) for r in record if r["type"] == "joints"])
     origin = joints[0, 1:] if relative else np.zeros(2)
 
@@ -379,26 +381,70 @@ def faces_against_geometry(record: list[dict], world: World, relative: bool) -> 
         return np.array([np.interp(t, joints[:, 0], joints[:, 1]), np.interp(t, joints[:, 0], joints[:, 2])])
 
     out = {"lines": 0, "faces": 0, "placed": 0, "inside": 0, "found": 0}
+    unplaced: list[str] = []
     width = world.camera.width
     for r in record:
         if r["type"] != "faces" or r["t"] < joints[0, 0] + 0.3 or r["t"] > joints[-1, 0] - 0.3:
             continue
-        if np.abs(pose_at(r["t"] + 0.25) - pose_at(r["t"] - 0.25)).max() > STILL_DEG:
+        moved = float(np.abs(pose_at(r["t"] + 0.25) - pose_at(r["t"] - 0.25)).max())
+        if moved > STILL_DEG:
             continue
-        views = world.in_view(tuple(pose_at(r["t"]) - origin))
+        pose = tuple(pose_at(r["t"]) - origin)
+        views = world.in_view(pose)
         centres = [((f["box"][0] + f["box"][2]) / 2, (f["box"][1] + f["box"][3]) / 2, f.get("fresh", True))
                    for f in r["faces"]]
         out["lines"] += 1
-        for cx, cy, fresh in centres:
-            if fresh:                     # detected in that very frame (others are carried by the tracker)
+        for f, (cx, cy, fresh) in zip(r["faces"], centres):
+            if fresh:                     # the model ran on it this tick (False: over budget, last scores kept)
                 out["faces"] += 1
-                out["placed"] += any(math.hypot(cx - v.centre[0], cy - v.centre[1]) < NEAR * width for v in views)
+                placed = any(math.hypot(cx - v.centre[0], cy - v.centre[1]) < NEAR * width for v in views)
+                out["placed"] += placed
+                if not placed:
+                    unplaced.append(_unplaced(r, f, views, world, pose, moved))
         for v in views:
             if v.inside:
                 out["inside"] += 1
                 out["found"] += any(math.hypot(cx - v.centre[0], cy - v.centre[1]) < NEAR * width
                                     for cx, cy, _ in centres)
-    return out
+    return {**out, "unplaced": unplaced}
+
+
+def _unplaced(line: dict, face: dict, views, world: World, pose, moved: float) -> str:
+    """Why a face of a `faces` line was not placed: its time, track and box, the head's pose and
+    motion, the nearest person in the picture and the nearest of the room (their direction's
+    pixel, maybe off the picture), and what the box is (off the picture: a track held after its
+    face left the view; inside another face's box: a second box on one face)."""
+    from gazed.perception.faces import containment
+    from gazed.world.geometry import pinhole_point
+
+    cam = world.camera
+    box = face["box"]
+    cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+
+    def dist(px) -> float:
+        return math.hypot(cx - px[0], cy - px[1])
+
+    in_pic = min(((dist(v.centre), v.name) for v in views), default=None)
+    room = [(dist(px), p.name) for p in world.room.people
+            if (px := pinhole_point(p.yaw_deg, p.pitch_deg, pose, cam.width, cam.height, cam.hfov_deg)) is not None]
+    nearest = min(room, default=None)
+    why = []
+    if box[2] <= 0 or box[0] >= cam.width or box[3] <= 0 or box[1] >= cam.height:
+        why.append("box wholly off the picture (a track held after its face left the view)")
+    elif not (0 <= cx <= cam.width and 0 <= cy <= cam.height):
+        why.append("box centre off the picture")
+    for other in line["faces"]:
+        if other is not face and containment(box, other["box"]) > 0:
+            why.append(f"overlaps face {other['id']}'s box ({containment(box, other['box']):.2f} of the smaller)")
+    if len(line["faces"]) > len(views):
+        why.append(f"{len(line['faces'])} faces in the line, {len(views)} in the picture")
+    if not views:
+        why.append("nobody in the picture")
+    return (f"t={line['t']:.2f} face {face['id']} box={[round(v) for v in box]} "
+            f"head ({pose[0]:+.1f}, {pose[1]:+.1f}) moved {moved:.2f} deg in +-0.25 s; "
+            f"nearest in the picture: {f'{in_pic[1]} at {in_pic[0]:.0f} px' if in_pic else 'none'}, "
+            f"in the room: {f'{nearest[1]} at {nearest[0]:.0f} px' if nearest else 'none'} "
+            f"(placed within {NEAR * cam.width:.0f} px); {'; '.join(why) or 'no reason found'}")
 
 
 def _env() -> dict:
@@ -428,7 +474,13 @@ def _run_daemon(tmp: Path, cfg: dict, *args: str, policy: str = "paper", seconds
 
 @pytest.fixture(scope="module")
 def dry_run(tmp_path_factory):
-    return _run_daemon(tmp_path_factory.mktemp("world_dry"), {}, "--dry-run", "--world")
+    """The demo room on the in-process head, on simulated time (faces against the geometry do not
+    depend on the machine; over qi, below, the same check in real time)."""
+    from helpers import simulate
+
+    rec = simulate(tmp_path_factory.mktemp("world_dry"), sections={"attention": {"seed": 0, "policy": "paper"}},
+                   duration=REC_S)
+    return {"rc": 0, "stderr": "", "record": rec}
 
 
 @pytest.fixture(scope="module")
@@ -462,7 +514,9 @@ def _check_faces(run: dict, world: World, relative: bool, fixations: bool = True
     assert "Traceback" not in run["stderr"]
     got = faces_against_geometry(run["record"], world, relative)
     assert got["lines"] >= 5 and got["faces"] >= 5, got
-    assert got["placed"] >= 0.95 * got["faces"], got         # the faces are where the geometry puts them
+    assert got["placed"] >= 0.95 * got["faces"], (            # the faces are where the geometry puts them
+        f"{got['placed']} of {got['faces']} fresh faces placed (95 % needed), not placed:\n  "
+        + "\n  ".join(got["unplaced"]))
     assert got["found"] >= 0.8 * got["inside"], got          # and the people wholly in view are found
     if not fixations:
         return

@@ -22,7 +22,9 @@ frames and audio. It is stateful across calls, so a call costs what is new:
 With a head-mounted camera the snapshot carries the head's pose at each frame;
 every box is then carried between frames by the head's rotation
 (`camera_geometry.pose_homography`) before it is compared, held or
-interpolated, so tracks keep their ids through the head's own moves.
+interpolated, so tracks keep their ids through the head's own moves. A track
+the head's turn has carried out of the picture (its box's centre outside) is
+kept but neither run nor reported until it is back in view.
 
 Real time on any CPU (the daemon's scorer, `realtime=True`; offline analysis runs the
 model on everything):
@@ -121,6 +123,12 @@ class TickCost:
         if self.fixed_ms is None or self.per_face_ms is None:
             return None
         return max(1, int((budget_ms - self.fixed_ms) // max(self.per_face_ms, 1e-3)))
+
+
+def _centre_inside(box, width: int, height: int) -> bool:
+    """Is the box's centre in the picture (the map of people's rule for "seen")?"""
+    cx, cy = (box[0] + box[2]) / 2.0, (box[1] + box[3]) / 2.0
+    return 0.0 <= cx < width and 0.0 <= cy < height
 
 
 def buffer_audio(audio: np.ndarray, audio_t0: float, rate: int, k0: int, t_frames: int,
@@ -274,6 +282,11 @@ class SpeakerScorer:
         newest = int(ks[-1])
         t0 = time.perf_counter()
         live = [t for t in self.tracker.active if newest - t.last <= self.max_missing]
+        if warp is not None:
+            # a head camera: a track carried off the picture by the head's turn is not a face of this
+            # picture (it lives on and comes back if the head turns back, but is neither run nor reported)
+            h, w = frames[-1].image.shape[:2]
+            live = [t for t in live if _centre_inside(t.box_or_first(newest, self.max_missing, warp), w, h)]
         self.tracker.prune(int(ks[0]) - paper.ASD_SMOOTH_FRAMES)
         for k in [k for k in self._views if k < newest - POSE_MEMORY_FRAMES]:
             del self._views[k]
