@@ -36,3 +36,19 @@ def ref() -> dict[str, np.ndarray]:
     """The Light-ASD parity fixture (inputs and reference logits), as arrays."""
     with np.load(ASD_FIXTURE, allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
+
+
+# The longest files (seconds on the developers' 2-core EPYC, two workers, from `--durations`), handed
+# out first by pytest-xdist so that they run side by side from the start and the short files fill
+# in at the end; a file not listed keeps its place after them.
+LONGEST_FIRST = ("test_daemon.py", "test_attention_world.py", "test_asd_pipeline.py", "test_world_qi.py",
+                 "test_bench.py", "test_behaviour_sim.py", "test_devices_microphone.py", "test_sim.py",
+                 "test_daemon_qi.py", "test_web_api.py", "test_robot_check.py")
+
+
+def pytest_collection_modifyitems(session, config, items) -> None:
+    def rank(item) -> int:
+        name = item.nodeid.split("::")[0].rsplit("/", 1)[-1]
+        return LONGEST_FIRST.index(name) if name in LONGEST_FIRST else len(LONGEST_FIRST)
+
+    items.sort(key=rank)          # stable: each file's tests keep their order

@@ -28,6 +28,8 @@ from gazed.perception.media import read_clip
 from gazed.perception.offline import analyze_source
 from gazed.perception.scorer import FaceScore, SpeakerScorer
 
+pytestmark = pytest.mark.slow
+
 DATA = Path(__file__).parent / "data"
 MODELS = REPO_ROOT / "models"
 CONFIG = Config(asd=AsdConfig(weights="ava"))

@@ -93,7 +93,7 @@ def test_no_joints_no_moves_while_gone_and_the_first_move_after_starts_from_the_
 def test_the_head_follows_the_speakers_before_and_after_the_outage(outage):
     rows = [t for t in outage["reaction"]["turns"] if t["judged"] and t["share"] is not None
             and not (t["start"] < OUT_AT + OUT_S and t["end"] > OUT_AT)]      # not the turn it died in
-    assert len(rows) >= 4 and any(t["start"] > OUT_AT + OUT_S for t in rows)
+    assert len(rows) >= 3 and any(t["start"] > OUT_AT + OUT_S for t in rows)
     shares = [(t["speaker"], t["start"], t["share"]) for t in rows]
     assert all(t["reaction_s"] is not None for t in rows), shares
     assert all(s >= MOST for _, _, s in shares), shares

@@ -9,6 +9,8 @@ import pytest
 
 from helpers import PATIENCE_S
 
+pytestmark = pytest.mark.slow
+
 KEYS_ASD = {"model_ms_per_face", "eager_ms_per_face", "tick_ms", "detection_ms", "crops_ms", "mfcc_ms",
             "model_ms", "speedup_vs_eager"}
 KEYS_DAEMON = {"scoring_rate_hz", "dropped_snapshots", "latency_ms_p95", "cpu_percent_one_core",

@@ -24,6 +24,8 @@ from gazed.perception import media
 from helpers import PATIENCE_S, ROOT, wait_until
 from media_servers import RtspServer, StreamServer
 
+pytestmark = pytest.mark.slow
+
 CLIP = ROOT / "gazed" / "assets" / "demo_scene.mp4"
 FPS = 25.0                                      # the clip's rate, which the stream keeps (-re)
 

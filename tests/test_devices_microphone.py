@@ -24,6 +24,8 @@ from gazed.world.sound import NAO_MICS, delays_s, robot_direction
 from helpers import PATIENCE_S, ROOT, write_toml
 from media_servers import SoundServer
 
+pytestmark = pytest.mark.slow
+
 RATE = 16000
 CLIP = ROOT / "gazed" / "assets" / "demo_scene.mp4"
 RECORD_S = 30.0

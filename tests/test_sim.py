@@ -139,6 +139,7 @@ def test_gazed_sim_refuses_bad_input_in_one_line(tmp_path):
 
 
 # ---- whole runs -----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_two_runs_of_the_same_room_seed_and_profile_write_the_same_bytes(tmp_path):
     runs = []
     for name in ("one", "two"):
@@ -157,6 +158,7 @@ def test_two_runs_of_the_same_room_seed_and_profile_write_the_same_bytes(tmp_pat
     assert "report" in ja and ja["report"]["turns"]
 
 
+@pytest.mark.slow
 def test_a_slower_cpu_rescores_fewer_faces_a_tick_and_falls_behind(tmp_path):
     """The same room on a profile 8x slower per face: the budget rescores fewer faces a tick
     (`fresh: false`), and ticks come late or are dropped; on a fast one, never."""
@@ -175,6 +177,7 @@ def test_a_slower_cpu_rescores_fewer_faces_a_tick_and_falls_behind(tmp_path):
     assert got["slow"][0] < got["fast"][0], got      # late and dropped ticks: fewer scored
 
 
+@pytest.mark.slow
 def test_the_demo_room_runs_faster_than_real_time_on_its_profile(tmp_path):
     """What the wall clock does not decide: the simulated span. (Its speed is a benchmark's
     business; here only that an hour-long wait is not waited for: the drain after the end.)"""
