@@ -55,7 +55,7 @@ def outage(tmp_path_factory):
             seen[name] = (d.telemetry.health_state(), d.robot.status())
         return look
 
-    rec = simulate(tmp, room=ROOM, duration=24.0, at=(
+    rec = simulate(tmp, room=ROOM, duration=23.0, at=(
         (OUT_AT - 0.5, health("before")),
         (OUT_AT, lambda d: d.robot.outage(OUT_S, restart=True)),
         (OUT_AT + 1.0, health("down")),
@@ -107,7 +107,7 @@ PAUSE_AT, LOOK_AT, RESUME_AT = 6.0, 7.0, 11.0
 @pytest.fixture(scope="module")
 def operated(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("operator")
-    rec = simulate(tmp, room=ROOM, duration=16.0, at=(
+    rec = simulate(tmp, room=ROOM, duration=13.5, at=(
         (PAUSE_AT, lambda d: Controls(d).pause()),
         (LOOK_AT, lambda d: Controls(d).look(yaw=LOOK[0], pitch=LOOK[1])),
         (RESUME_AT, lambda d: Controls(d).resume())))

@@ -41,10 +41,16 @@ def test_bench_asd_json_has_every_stage_and_the_eager_comparison(tmp_path):
     assert d["tick_ms"] >= d["model_ms"] > 0
 
 
-def test_bench_daemon_reports_the_issue_figures_from_a_real_run():
-    # 10 s of the daemon: the first score comes 1.5 s after its start here, and several times
-    # later on a slow machine (models loading), where 4 s could end before any was scored
-    d = _json("daemon", "--duration", "10")
+@pytest.fixture(scope="module")
+def bench_daemon():
+    """One real run of `gazed bench daemon` (12 s, a core kept busy, 8 s of silence inserted):
+    its figures, and what the busy core and the silence did. (The first score comes 1.5 s after
+    its start here, several times later on a slow machine: 4 s could end before any was scored.)"""
+    return _json("daemon", "--duration", "12", "--busy", "1", "--silence", "8", "--silence-at", "0.5")
+
+
+def test_bench_daemon_reports_the_issue_figures_from_a_real_run(bench_daemon):
+    d = bench_daemon
     assert KEYS_DAEMON <= set(d), sorted(d)
     assert d["fps"] == 30.0 and d["faces"] == 3
     assert d["scored"] >= 3 and d["rss_mb_peak"] > 50 and 0 < d["first_score_s"] < 30
@@ -209,8 +215,8 @@ def test_retime_inserts_silence(tmp_path):
     assert len(held) >= 30 and max(np.abs(h - held[0]).mean() for h in held) < 2.0      # one frame, held
 
 
-def test_bench_daemon_busy_and_silence_from_a_real_run():
-    d = _json("daemon", "--duration", "12", "--busy", "1", "--silence", "8", "--silence-at", "0.5")
+def test_bench_daemon_busy_and_silence_from_a_real_run(bench_daemon):
+    d = bench_daemon
     assert d["busy_processes"] == 1 and len(d["busy_cpu_percent"]) == 1
     assert d["silence_inserted"] == {"at_s": 0.5, "seconds": 8.0}
     assert d["speech_from"] == "demo_scene.json"

@@ -194,12 +194,12 @@ class SpeakerScorer:
         self.budget_ms = self.asd.interval_s * self.asd.budget_fraction * 1e3 if realtime else None
         self.skip_below_dbfs = self.asd.skip_below_dbfs if realtime else float("-inf")
         self.meter = meter        # measured timings -> charged ones (a cost profile), or None: as measured
-        if realtime and meter is None:
+        if realtime:              # (with a meter too: only how fast it runs depends on it, not the scores)
             from gazed.hardware import OtherLoad
 
             self.others: OtherLoad | None = OtherLoad()
         else:
-            self.others = None    # (a charged cost does not depend on what else this machine runs)
+            self.others = None
         self.cost = TickCost()
         self.timings: dict[str, float] = {}
         self.reset()
