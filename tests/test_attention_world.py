@@ -38,12 +38,12 @@ STEP = 0.02
 pytestmark = pytest.mark.slow
 
 
-def run_world(tmp: Path, room: Path, **sections) -> dict:
+def run_world(tmp: Path, room: Path, duration: float | None = None, **sections) -> dict:
     """The room on simulated time, on the slow CPU's cost profile: the record and the room."""
     cfg = {"attention": {"seed": 0}}
     for k, v in sections.items():
         cfg.setdefault(k, {}).update(v)
-    record = simulate(tmp, room=room, sections=cfg, cost=SLOW_CPU, name=room.stem)
+    record = simulate(tmp, room=room, sections=cfg, cost=SLOW_CPU, name=room.stem, duration=duration)
     head = record[0]
     assert head["type"] == "world" and head["room_sha256"] == hashlib.sha256(room.read_bytes()).hexdigest(), head
     return {"room": load_room(room), "record": record}
@@ -109,8 +109,9 @@ def room3(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def mono(tmp_path_factory):
-    """The demo room heard through one microphone: no direction of arrival."""
-    return run_world(tmp_path_factory.mktemp("mono"), DEMO_ROOM, hearing={"doa": "off"})
+    """The demo room heard through one microphone: no direction of arrival. Its first four turns
+    (B, A, then C and D, who begin out of the picture) are enough for the search."""
+    return run_world(tmp_path_factory.mktemp("mono"), DEMO_ROOM, duration=23.0, hearing={"doa": "off"})
 
 
 def test_five_people_over_140_degrees_every_turn_followed(room5):

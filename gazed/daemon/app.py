@@ -683,7 +683,7 @@ class Daemon:
         with contextlib.suppress(Exception):
             await asyncio.wait_for(self._sample_joints_once(), 0.2)   # the pose we leave it in
         with contextlib.suppress(Exception):
-            await asyncio.wait_for(self.robot.close(), 1.0)
+            await asyncio.wait_for(self.robot.close(), self.robot.close_budget_s)
         for service in reversed(self.services):
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(service.close(), getattr(service, "close_budget_s", 1.0))

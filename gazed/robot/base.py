@@ -125,6 +125,7 @@ class Robot(abc.ABC):
     limits: JointLimits = NAO_HEAD
     pose_epoch: int = 0
     clock: Clock = MONOTONIC      # what `play` and `move_to` time themselves by (the daemon's clock)
+    close_budget_s: float = 1.0   # how long the daemon's shutdown waits for `close()`
 
     @abc.abstractmethod
     async def connect(self, *, required: bool = True) -> None:

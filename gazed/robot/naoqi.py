@@ -40,6 +40,11 @@ EXIT_TIMEOUT_S = 0.8       # longest wait for the exit stiffness call
 class QiRobot(Robot):
     """The head of a Nao (or of `gazed fake-robot`) reached at a qi URL."""
 
+    # closing gives Autonomous Life back first: that may wait for a hold check under way
+    # (autonomy.LOCK_WAIT_S) and then takes a few calls; cut short, the robot would be left
+    # paused until the next start (the likely cause of a give-back missed once in 4 suite runs)
+    close_budget_s = 3.5
+
     def __init__(
         self,
         url: str,
