@@ -61,10 +61,6 @@ class SimulatedLoop(asyncio.SelectorEventLoop):
     def time(self) -> float:
         return self._jumping.now
 
-    @property
-    def simulated(self) -> bool:
-        return True
-
 
 def is_simulated(loop: asyncio.AbstractEventLoop | None = None) -> bool:
     """Is `loop` (default: the running one) on simulated time?"""

@@ -195,7 +195,6 @@ class Simulation:
 
     loop: Any                                      # the `SimulatedLoop` the run will use
     profile: CostProfile | None = None             # None: each job as measured here
-    worker: ClockedWorker | None = None
 
     @property
     def clock(self) -> Callable[[], float]:
@@ -212,8 +211,7 @@ class Simulation:
                 return float(owner.timings.get("total", 0.0)) / 1e3
             return profile.load_s if profile is not None else measured_s     # loading the models
 
-        self.worker = ClockedWorker(self.clock, charge)
-        return self.worker
+        return ClockedWorker(self.clock, charge)
 
     @property
     def meter(self) -> Callable[[dict[str, float]], dict[str, float]] | None:

@@ -16,14 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from pathlib import Path
 
 from gazed.config import Config
 from gazed.errors import GazedError
-
-log = logging.getLogger("gazed")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
