@@ -21,6 +21,10 @@ from gazed.naoqi_api import MAX_FPS, NAO_CAMERA_HFOV_DEG, RESOLUTIONS
 from gazed.web.address import parse_listen
 
 ENV_CONFIG = "GAZED_CONFIG"
+#: `[motion] variability`: the scale chosen on training folds (docs/motion.md, "Variability")
+VARIABILITY_DEFAULT = 1.0
+#: `[train] lambda_kl`: below the paper's, for the same reason (docs/motion.md)
+LAMBDA_KL_DEFAULT = 3e-4
 
 Beta = Annotated[float, Field(ge=0, lt=1)]
 #: a qi endpoint: tcp://host:port, tcps:// for NAOqi 2.9's TLS port, [v6] hosts allowed
@@ -53,6 +57,12 @@ class MotionConfig(Section):
     # A move ends once the trajectory stays within this of its end point (the
     # generated 2 s hold a creep of tenths of a degree; see Trajectory.settled).
     settle_tol_deg: float = Field(0.25, ge=0)
+    # Human variety: each move is a new draw, its latent moved by this scale times one of the
+    # training movements' own style residuals (gazed.motion.generator, "Variability"); 0 = the
+    # paper's generator, the same movement to every target. Chosen on training folds only.
+    variability: float = Field(VARIABILITY_DEFAULT, ge=0, le=4)
+    # the draws' seeds come from this (None: a new one each run; `gazed sim` makes it 0)
+    seed: int | None = None
 
 
 class TrainConfig(Section):
@@ -63,7 +73,10 @@ class TrainConfig(Section):
     vae_hidden: list[PositiveInt] = Field(default_factory=lambda: list(paper.VAE_HIDDEN), min_length=1)
     mlp_hidden: list[PositiveInt] = Field(default_factory=lambda: list(paper.MLP_HIDDEN), min_length=1)
     lambda_pos: float = Field(paper.LAMBDA_POS, ge=0)
-    lambda_kl: float = Field(paper.LAMBDA_KL, ge=0)
+    # Not the paper's 5e-3 (paper.LAMBDA_KL): at 3e-4 fewer latent dimensions collapse, the
+    # decoder blurs the movements less and the style residuals a draw adds carry their spread;
+    # judged on held-out folds (docs/motion.md, "Judged on movements it never saw").
+    lambda_kl: float = Field(LAMBDA_KL_DEFAULT, ge=0)
     vae_epochs: int = Field(paper.VAE_EPOCHS, ge=1)
     vae_batch: int = Field(paper.VAE_BATCH, ge=1)
     vae_lr: float = Field(paper.VAE_LR, gt=0)

@@ -231,13 +231,23 @@ class SimRun:
         return float(self.summary["ran_s"])
 
 
+def seeded(config: Any, seed: int | None = None) -> Any:
+    """The config with every random choice seeded, so a simulated run is reproducible:
+    the policy's sampling (`seed`, else `[attention] seed`, else 0) and the motion
+    model's draws (`[motion] seed`, else the same seed)."""
+    s = seed if seed is not None else (config.attention.seed if config.attention.seed is not None else 0)
+    m = config.motion.seed if config.motion.seed is not None else s
+    return config.model_copy(update={"attention": config.attention.model_copy(update={"seed": s}),
+                                     "motion": config.motion.model_copy(update={"seed": m})})
+
+
 def simulate(config: Any, *, room: str | None = None, source: str | None = None, profile: CostProfile | None = None,
              record: str | None = None, duration: float | None = None,
              at: tuple[tuple[float, Callable[[Any], Any]], ...] = ()) -> SimRun:
     """Run the daemon once on simulated time: over `room` (None and no `source`: the demo
     room) or the file `source`, writing `record`. `at`: (simulated instant, fn(daemon)) to
     do during the run, such as an operator's look or a robot outage (fn may be a coroutine
-    function). The config's seed is used as it is (`gazed sim` makes it 0 where unset)."""
+    function). The config's seeds are used as they are (`seeded` fixes them; `gazed sim` does)."""
     if room is not None and source is not None:
         raise GazedError("a room and --source are two inputs: give one of them")
     run = argparse.Namespace(dry_run=True, source=source, record=record, duration=duration,

@@ -230,7 +230,7 @@ def simulate(tmp: Path, *, room: Path | str | None = None, source: Path | str | 
     """The whole daemon on simulated time, in this process (`gazed.sim.simulate`): its record's lines.
     `sections`: config sections over the defaults; `at`: (instant, fn(daemon)) to do during the run."""
     from gazed.config import load_config
-    from gazed.sim import CostProfile
+    from gazed.sim import CostProfile, seeded
     from gazed.sim import simulate as run
 
     sections = dict(sections or {})
@@ -239,8 +239,7 @@ def simulate(tmp: Path, *, room: Path | str | None = None, source: Path | str | 
     sections["asd"] = {"threads": 1, "embedding_cache": shared_embeddings(), **sections.get("asd", {})}
     cfg_path = write_toml(tmp / f"{name}.toml", sections)
     config = load_config(cfg_path)
-    if config.attention.seed is None:
-        config = config.model_copy(update={"attention": config.attention.model_copy(update={"seed": 0})})
+    config = seeded(config)
     rec = tmp / f"{name}.jsonl"
     res = run(config, room=None if room is None else str(room), source=None if source is None else str(source),
               profile=None if cost is None else CostProfile.load(cost), record=str(rec), duration=duration, at=at)

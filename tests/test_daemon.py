@@ -48,11 +48,14 @@ import pytest
 
 from gazed.attention import pixel_to_angles
 from gazed.capture.base import Source
+from gazed.config import Config
 from gazed.daemon import events as ev
 from gazed.daemon.observer import Observer
 from gazed.frames import AudioChunk, Snapshot, VideoFrame
 from gazed.health.client import NoAnswer, query
+from gazed.motion.generator import MotionGenerator
 from gazed.paths import ASSETS_DIR
+from gazed.robot.base import NAO_HEAD
 from helpers import PATIENCE_S, SLOW_CPU, healthy, raw_request, sigterm, simulate, until, wait_until, write_toml
 
 SCENE = ASSETS_DIR / "demo_scene.mp4"
@@ -258,6 +261,22 @@ def test_head_is_mostly_on_the_speaker_with_the_papers_sampling(sim_paper):
 @pytest.mark.parametrize("sim", SIMS)
 def test_moves_never_overlap_and_fixations_are_recorded(sim, request):
     check_moves(request.getfixturevalue(sim)["record"], at_least=5)   # five turns, each a new speaker
+
+
+def test_every_move_is_a_new_draw_that_its_recorded_seed_gives_again(sim_decisive):
+    """`[motion] variability` > 0: the record's `draw_seed` regenerates the move's path exactly
+    (from its start pose to its target, cut where it settled, as the daemon played it)."""
+    cfg = Config()
+    gen = MotionGenerator.load(None, cfg.motion, models=cfg.paths.models_dir)
+    starts = [r for r in sim_decisive["record"] if r["type"] == "move" and r["event"] == "start"]
+    seeds = [s["draw_seed"] for s in starts]
+    assert len(set(seeds)) == len(seeds) >= 5
+    for s in starts:
+        (y0, p0), (y1, p1) = s["from"], s["to"]
+        traj = gen.generate(y1 - y0, p1 - p0, start=(y0, p0), limits=NAO_HEAD, seed=s["draw_seed"])
+        pos = traj.settled(cfg.motion.settle_tol_deg).offset(y0, p0)
+        assert s["trajectory"]["yaw"] == pytest.approx(pos[:, 0].tolist(), abs=0.05)
+        assert s["trajectory"]["pitch"] == pytest.approx(pos[:, 1].tolist(), abs=0.05)
 
 
 @pytest.mark.parametrize("sim", SIMS)

@@ -141,7 +141,7 @@ def test_set_distances():
 # ---- the command ---------------------------------------------------------------
 def test_command_writes_metrics_and_figures(tmp_path, capsys):
     out = tmp_path / "nat"
-    assert cli_main(["eval", "naturalness", "--out", str(out), "--grid", "3x3"]) == 0
+    assert cli_main(["eval", "naturalness", "--out", str(out), "--grid", "3x3", "--folds", "0"]) == 0
     printed = json.loads(capsys.readouterr().out)
     doc = json.loads((out / "metrics.json").read_text())
     assert printed["end_time_pitch_minus_yaw_median_s"] == doc["end_time_pitch_minus_yaw_median_s"]

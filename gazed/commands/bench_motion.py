@@ -36,18 +36,18 @@ def main(args: argparse.Namespace, config: Config) -> int:
     load_ms = (time.perf_counter() - t0) * 1e3
     rng = np.random.default_rng(0)
     targets = rng.uniform([-60, -30], [60, 35], size=(args.n, 2))
-    for y, p in targets[:50]:                      # warm-up
-        gen.generate(y, p)
+    for i, (y, p) in enumerate(targets[:50]):      # warm-up
+        gen.generate(y, p, seed=i)
     times = np.empty(args.n)
-    for i, (y, p) in enumerate(targets):
+    for i, (y, p) in enumerate(targets):          # a new draw each, as the daemon's moves
         t = time.perf_counter()
-        gen.generate(float(y), float(p))
+        gen.generate(float(y), float(p), seed=i)
         times[i] = time.perf_counter() - t
     us = times * 1e6
     res = {"trajectories": args.n, "mean_us": float(us.mean()), "median_us": float(np.median(us)),
            "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()), "load_ms": load_ms,
            "torch_imported": "torch" in sys.modules, "goal_us": 1000.0,
-           "meets_goal": bool(np.percentile(us, 99) < 1000.0)}
+           "meets_goal": bool(np.percentile(us, 99) < 1000.0), "variability": gen.variability}
     if args.json:
         print(json.dumps({k: (round(v, 2) if isinstance(v, float) else v) for k, v in res.items()}))
     else:

@@ -22,7 +22,7 @@ from pathlib import Path
 from gazed.config import Config
 from gazed.daemon.lean import defer_matplotlib
 from gazed.errors import GazedError
-from gazed.sim import CostProfile, simulate
+from gazed.sim import CostProfile, seeded, simulate
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -35,7 +35,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="FILE.jsonl", help="write the record (as `gazed --record`)")
     parser.add_argument("--duration", metavar="SECONDS", type=float, help="stop after this long (simulated)")
     parser.add_argument("--seed", type=int, help="the policy's sampling: overrides [attention] seed (default: that "
-                                                 "seed, or 0 where it is unset: a simulated run is reproducible)")
+                                                 "seed, or 0 where it is unset: a simulated run is reproducible); "
+                                                 "also the motion model's draws where [motion] seed is unset")
     parser.add_argument("--truth", metavar="TURNS.json|ROOM.toml", help="judge a --source run against these turns")
     parser.add_argument("--report", metavar="DIR", help="folder for the report's figures and summary.json "
                                                          "(default: RECORD_report/ beside the record)")
@@ -51,8 +52,8 @@ def main(args: argparse.Namespace, config: Config) -> int:
     if args.duration is not None and not args.duration > 0:
         raise GazedError(f"--duration must be a positive number of seconds (got {args.duration:g})")
     profile = CostProfile.load(args.cost) if args.cost else None
-    seed = args.seed if args.seed is not None else (config.attention.seed or 0)
-    config = config.model_copy(update={"attention": config.attention.model_copy(update={"seed": seed})})
+    config = seeded(config, args.seed)
+    seed = config.attention.seed
     defer_matplotlib()
     res = simulate(config, room=args.room, source=args.source, profile=profile, record=args.record,
                    duration=args.duration)

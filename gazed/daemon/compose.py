@@ -52,8 +52,10 @@ class Scorer(Protocol):
 class Generator(Protocol):
     """What the daemon needs of a motion model (`gazed.motion.generator.MotionGenerator`)."""
 
+    variability: float               # 0: every move to a target is the same; > 0: each is a new draw
+
     def generate(self, yaw_deg: float, pitch_deg: float, *, start: tuple[float, float] | None = None,
-                 limits: JointLimits | None = None) -> Trajectory: ...
+                 limits: JointLimits | None = None, seed: int | None = None) -> Trajectory: ...
 
 
 class Service(Protocol):

@@ -185,7 +185,9 @@ class MoveStarted(Event):
     """A move begins from the measured pose `start` to the (clamped) `target`.
 
     `trajectory` is the commanded path for the VAE: absolute (yaw, pitch) rows at
-    `fps`; None for the baseline controller (the robot's own interpolation)."""
+    `fps`; None for the baseline controller (the robot's own interpolation).
+    `draw_seed` is the VAE draw's seed when the model varies its moves
+    (`[motion] variability` > 0): `gazed motion generate --seed` gives it again."""
 
     t: float
     face_id: int
@@ -195,6 +197,7 @@ class MoveStarted(Event):
     clamped: bool = False
     fps: float = 0.0
     trajectory: np.ndarray | None = None
+    draw_seed: int | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,6 +16,8 @@ import functools
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from gazed.attention import Choice
 from gazed.clock import Clock
 from gazed.config import MotionConfig
@@ -39,6 +41,7 @@ class Mover:
         self.make_generator = make_generator   # the VAE, when an operator switches to it
         self._emit, self._now, self._clock, self._on_end = emit, now, clock, on_end
         self.by_operator = False               # the current move is an operator's
+        self._draws = np.random.default_rng(config.seed)   # one seed per VAE move (its variety)
         self._task: asyncio.Task | None = None
         self._cancel_reason = "shutdown"       # why the move task was cancelled
 
@@ -76,12 +79,13 @@ class Mover:
                 await robot.move_to(ty, tp, cfg.baseline_speed_fraction, epoch=epoch)
             else:
                 assert self.generator is not None
-                traj = self.generator.generate(ty - y0, tp - p0, start=(y0, p0), limits=robot.limits)
+                seed = int(self._draws.integers(2**31)) if self.generator.variability > 0 else None
+                traj = self.generator.generate(ty - y0, tp - p0, start=(y0, p0), limits=robot.limits, seed=seed)
                 # end the move where the head has arrived, not after the 2 s padding
                 traj = traj.settled(cfg.settle_tol_deg)
                 pos = traj.offset(y0, p0)
                 started = True
-                self._emit(begun(self._now(), fps=traj.fps, trajectory=pos))
+                self._emit(begun(self._now(), fps=traj.fps, trajectory=pos, draw_seed=seed))
                 await robot.play(traj.times.tolist(), pos[:, 0].tolist(), pos[:, 1].tolist(), epoch=epoch)
                 await self._settle(float(pos[-1, 0]), float(pos[-1, 1]))
         except RobotUnavailable as err:

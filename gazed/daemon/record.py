@@ -103,6 +103,8 @@ class RecordWriter(Observer):
         if e.trajectory is not None:
             start["trajectory"] = {"fps": e.fps, "yaw": [round(float(v), 2) for v in e.trajectory[:, 0]],
                                    "pitch": [round(float(v), 2) for v in e.trajectory[:, 1]]}
+        if e.draw_seed is not None:
+            start["draw_seed"] = e.draw_seed
         self.recorder.write(e.t, "move", event="start", **start)
 
     def on_move_ended(self, e: ev.MoveEnded) -> None:

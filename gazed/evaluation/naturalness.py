@@ -139,27 +139,32 @@ def execute(head: SimulatedHead, commands: Sequence[Command], *, cycle: float = 
 
 
 def execute_vae(gen: MotionGenerator, head: SimulatedHead, target: tuple[float, float], *,
-                play: str = "stream", settle_tol_deg: float | None = None) -> Execution:
-    """Generate a trajectory from the head's measured pose to the absolute
+                play: str = "stream", settle_tol_deg: float | None = None, seed: int | None = None) -> Execution:
+    """Generate a trajectory (draw `seed`) from the head's measured pose to the absolute
     `target` and play it as the daemon does: cut where it has settled
-    (`settle_tol_deg`, as `[motion] settle_tol_deg`), then either streamed as
-    set-points, one per sample when it is due (`play="stream"`), or handed to
-    the robot as one timed interpolation (`"interpolation"`, `Robot.play`'s
-    default)."""
+    (`settle_tol_deg`, as `[motion] settle_tol_deg`), then `play_path`."""
     y0, p0 = head.measured()
-    traj = gen.generate(target[0] - y0, target[1] - p0, start=(y0, p0), limits=head.limits)
+    traj = gen.generate(target[0] - y0, target[1] - p0, start=(y0, p0), limits=head.limits, seed=seed)
     if settle_tol_deg is not None:
         traj = traj.settled(settle_tol_deg)
-    pos = traj.offset(y0, p0)
+    return play_path(head, traj.offset(y0, p0), traj.fps, target, play=play)
+
+
+def play_path(head: SimulatedHead, pos: np.ndarray, fps: float, target: tuple[float, float], *,
+              play: str = "stream") -> Execution:
+    """Play (T, 2) absolute set-points at `fps` on `head`, as the daemon's `Robot.play`:
+    either streamed, one per sample when it is due (`play="stream"`), or handed to
+    the robot as one timed interpolation (`"interpolation"`, `Robot.play`'s default)."""
+    times = np.arange(len(pos)) / fps
     if play == "interpolation":
-        keys_t = [float(t) for t in traj.times[1:]]
+        keys_t = [float(t) for t in times[1:]]
         head.interpolate(list(zip(keys_t, pos[1:, 0].tolist())), list(zip(keys_t, pos[1:, 1].tolist())))
         t, y, p = execute(head, [])
     else:
-        cmds = [Command(float(t), float(a), float(b)) for t, (a, b) in zip(traj.times, pos)]
+        cmds = [Command(float(t), float(a), float(b)) for t, (a, b) in zip(times, pos)]
         t, y, p = execute(head, cmds)
     ty, tp, _ = head.limits.clamp(*target)
-    return Execution((ty, tp), t, y, p, planned=pos, planned_fps=traj.fps)
+    return Execution((ty, tp), t, y, p, planned=pos, planned_fps=fps)
 
 
 def execute_baseline(head: SimulatedHead, target: tuple[float, float], speed_fraction: float) -> Execution:
@@ -280,12 +285,12 @@ class NaturalnessEvaluation:
 def _run_set(controller: str, targets: np.ndarray, gen: MotionGenerator, config: Config, fps: float,
              start: tuple[float, float], progress=None) -> ControllerRun:
     exes, moves = [], []
-    for y, p in targets:
+    for i, (y, p) in enumerate(targets):
         head = make_head(config, start)
         tgt = (float(start[0] + y), float(start[1] + p))
-        if controller == "vae":
+        if controller == "vae":             # draw i: a new movement each, as the daemon's moves are
             ex = execute_vae(gen, head, tgt, play=config.robot.play,
-                             settle_tol_deg=config.motion.settle_tol_deg)
+                             settle_tol_deg=config.motion.settle_tol_deg, seed=i)
         else:
             ex = execute_baseline(head, tgt, config.motion.baseline_speed_fraction)
         yy, pp = ex.resampled(fps)
@@ -306,7 +311,8 @@ def evaluate(gen: MotionGenerator, config: Config, human: list[np.ndarray], fps:
     sets = {"human_end_points": data.end_points(moves),
             "grid": grid_targets(grid[0], grid[1], gen.alpha)}
     # the generated trajectories themselves (not executed), to the same end points
-    planned = MovementSet.from_deltas(gen.generate_deltas(sets["human_end_points"], correct=True), fps)
+    ends = sets["human_end_points"]
+    planned = MovementSet.from_deltas(gen.generate_deltas(ends, correct=True, seeds=range(len(ends))), fps)
     planned_tab = planned.table
 
     runs: dict[str, dict[str, ControllerRun]] = {}

@@ -19,6 +19,19 @@ the grid: the end error, and the correlation of the speed profile before and
 after the correction (`correction_speed_profile_corr_*` in `metrics.json`).
 Chosen over latent optimisation because it is exact, closed-form and cheap.
 
+Variability (`[motion] variability`, a scale s >= 0; 0 = the paper's
+deterministic generator). A person never makes one movement twice: repeats of
+one target vary in speed, duration and timing, and part of the latent code
+(what the encoder gives a movement, beyond what its end point predicts)
+carries that style. The fitting stores it: `latent_residuals`, each training
+movement's encoder mean minus the fixation MLP's output for its end point. A
+draw adds one of them, picked at random and scaled by s, to the MLP's latent:
+z = MLP(target) + s * r_J. Sampling the residuals themselves (not a Gaussian
+fitted to them) keeps their correlations and the collapsed dimensions at
+zero; s > 1 makes up for the decoder's blur (docs/motion.md). A draw is a
+pure function of (target, seed): the daemon draws a new seed for every move
+and writes it in the record, so any move can be generated again.
+
 Targets outside what the model knows, on purpose:
 - Joint limits: with `limits` (and the `start` pose, default (0, 0)) the
   absolute end pose start + target is clamped into the limits first; the
@@ -86,6 +99,15 @@ def _forward(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.n
         if i < len(layers) - 1:
             np.maximum(x, 0.0, out=x)
     return x
+
+
+def _mix(seed: int) -> int:
+    """SplitMix64 of `seed`: a draw's residual index, the same on every machine and
+    cheaper than seeding a numpy generator per move."""
+    z = (seed + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+    return z ^ (z >> 31)
 
 
 def save_model(out_dir: str | os.PathLike, arrays: dict[str, np.ndarray], info: dict) -> Path:
@@ -183,7 +205,7 @@ class MotionGenerator:
 
     def __init__(self, arrays: dict[str, np.ndarray], *, fps: float | None = None,
                  alpha: tuple[float, float] | None = None, endpoint_correction: bool = True,
-                 info: dict | None = None):
+                 info: dict | None = None, variability: float = 0.0):
         self.dec = _layers(arrays, "dec")
         self.mlp = _layers(arrays, "mlp")
         self.enc = _layers(arrays, "enc")
@@ -202,6 +224,11 @@ class MotionGenerator:
             raise ValueError("layer shapes do not match latent_dim/length")
         self.endpoint_correction = endpoint_correction
         self.info = info or {}
+        res = arrays.get("latent_residuals")
+        self.residuals = None if res is None else np.asarray(res, dtype=np.float64).reshape(-1, self.latent_dim)
+        if variability < 0:
+            raise ValueError("variability must be >= 0")
+        self.variability = float(variability) if self.residuals is not None and len(self.residuals) else 0.0
 
     # ---- loading ---------------------------------------------------------
     @classmethod
@@ -225,13 +252,26 @@ class MotionGenerator:
             raise ModelError(f"{info_path}: unreadable ({err.__class__.__name__})") from None
         try:
             gen = cls(arrays, fps=mc.fps, alpha=(mc.alpha_yaw, mc.alpha_pitch),
-                      endpoint_correction=mc.endpoint_correction, info=info)
+                      endpoint_correction=mc.endpoint_correction, info=info, variability=mc.variability)
         except KeyError as err:
             raise ModelError(f"{f}: motion model lacks {err}") from None
         except ValueError as err:
             raise ModelError(f"{f}: inconsistent motion model ({err})") from None
         _warn_overridden(mc, arrays, gen, f.parent if f.name == MODEL_FILE else f)
+        if mc.variability > 0 and gen.residuals is None:
+            logging.getLogger("gazed").warning(
+                "[motion] variability = %g ignored: %s has no latent_residuals (train it again with "
+                "`gazed train motion`); every move to a target is the same", mc.variability, f)
         return gen
+
+    def with_variability(self, variability: float) -> "MotionGenerator":
+        """The same networks with another variability scale (evaluation, the operator)."""
+        other = object.__new__(MotionGenerator)
+        other.__dict__.update(self.__dict__)
+        if variability < 0:
+            raise ValueError("variability must be >= 0")
+        other.variability = float(variability) if self.residuals is not None and len(self.residuals) else 0.0
+        return other
 
     # ---- the networks ----------------------------------------------------
     def latent(self, targets_deg: np.ndarray) -> np.ndarray:
@@ -250,9 +290,26 @@ class MotionGenerator:
         h = _forward(self.enc, np.asarray(deltas, dtype=np.float64).reshape(len(deltas), -1))
         return h[:, : self.latent_dim]
 
-    def raw_deltas(self, targets_deg: np.ndarray) -> np.ndarray:
-        """The paper's generator, no correction: (K, 2) -> (K, length, 2)."""
-        return self.decode(self.latent(targets_deg))
+    def style(self, seeds) -> np.ndarray:
+        """(K, latent) latent offsets of the draws `seeds` (one int, or None, each):
+        variability x a stored residual picked by the seed; 0 for None or when
+        the model has no variability."""
+        seeds = list(seeds)
+        out = np.zeros((len(seeds), self.latent_dim))
+        if self.variability <= 0 or self.residuals is None:
+            return out
+        for i, seed in enumerate(seeds):
+            if seed is not None:
+                out[i] = self.variability * self.residuals[_mix(int(seed)) % len(self.residuals)]
+        return out
+
+    def raw_deltas(self, targets_deg: np.ndarray, seeds=None) -> np.ndarray:
+        """The paper's generator, no correction: (K, 2) -> (K, length, 2);
+        `seeds` (K ints or Nones) draws with the model's variability."""
+        z = self.latent(targets_deg)
+        if seeds is not None:
+            z = z + self.style(seeds)
+        return self.decode(z)
 
     def sample_prior(self, n: int, seed: int = 0) -> np.ndarray:
         """(n, length, 2) deltas decoded from z ~ N(0, I)."""
@@ -276,26 +333,33 @@ class MotionGenerator:
         scale = max(1.0, float(ratio.max()))
         return _Plan(target=target, base=target / scale, scale=scale, clamped=clamped)
 
-    def generate_deltas(self, targets_deg: np.ndarray, *, correct: bool | None = None) -> np.ndarray:
+    def generate_deltas(self, targets_deg: np.ndarray, *, correct: bool | None = None, seeds=None) -> np.ndarray:
         """Vectorised core: (K, 2) relative targets -> (K, length, 2) deltas,
-        range-scaled and (by default) end-point corrected. No joint limits."""
+        range-scaled and (by default) end-point corrected. No joint limits.
+        `seeds`: one draw seed (or None) per target, as `generate`'s."""
         t = np.asarray(targets_deg, dtype=np.float64).reshape(-1, 2)
         plans = [self._plan(a, b, None, None) for a, b in t]
         base = np.array([p.base for p in plans]).reshape(-1, 2)
         scale = np.array([p.scale for p in plans])
-        d = self.raw_deltas(base) * scale[:, None, None]
+        if seeds is not None and len(list(seeds)) != len(t):
+            raise ValueError("one seed per target")
+        d = self.raw_deltas(base, seeds) * scale[:, None, None]
         if self.endpoint_correction if correct is None else correct:
             d = correct_endpoint(d, t)
         return d
 
     def generate(self, yaw_deg: float, pitch_deg: float, *, start: tuple[float, float] | None = None,
-                 limits: JointLimits | None = None, correct: bool | None = None) -> Trajectory:
+                 limits: JointLimits | None = None, correct: bool | None = None,
+                 seed: int | None = None) -> Trajectory:
         """A trajectory to the relative target (yaw_deg, pitch_deg), HeadYaw + =
         left, HeadPitch + = down: absolute positions at `self.fps` (30 Hz) from (0, 0).
         `limits` (a `gazed.robot.base.JointLimits`) with the current `start`
-        pose clamps the end pose into the joints' range first."""
+        pose clamps the end pose into the joints' range first. `seed` picks the
+        draw (module doc, "Variability"); None gives the model's mean movement."""
         plan = self._plan(float(yaw_deg), float(pitch_deg), start, limits)
         d = _forward(self.mlp, plan.base[None, :] * self.alpha)
+        if seed is not None and self.variability > 0:
+            d = d + self.style([seed])
         d = _forward(self.dec, d).reshape(self.length, 2)
         if plan.scale != 1.0:
             d = d * plan.scale
@@ -313,4 +377,14 @@ class MotionGenerator:
                 notes.append(f"overshoot held at the joint limits on {path_clamped} sample(s)")
         return Trajectory.from_deltas(d, self.fps, target=(float(plan.target[0]), float(plan.target[1])),
                                       requested=(float(yaw_deg), float(pitch_deg)),
-                                      clamped=plan.clamped, notes=tuple(notes))
+                                      clamped=plan.clamped, notes=tuple(notes),
+                                      seed=seed if self.variability > 0 else None)
+
+
+def latent_residuals(gen: MotionGenerator, moves: list[np.ndarray]) -> np.ndarray:
+    """(N, latent) encoder means of `moves` minus the fixation MLP's latents of
+    their end points: the style the end point does not predict (module doc)."""
+    from gazed.motion import data  # the dataset helpers are not needed to generate
+
+    padded = data.pad(moves, gen.length)
+    return gen.encode(padded) - gen.latent(padded.sum(axis=1))

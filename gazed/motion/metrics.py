@@ -11,8 +11,9 @@ trajectory). Used by `gazed eval motion` against the human data, and meant for
   at least `frac` (10 %) of the peak;
 - end-time synchrony: each axis's settling time (the first time after which it
   stays within `frac` of its own amplitude, at least `tol_deg`, of its final
-  value); `pitch_end - yaw_end` is ~0 for humans and negative when the pitch
-  finishes first (the Nao's default controller, paper fig. 5);
+  value); `pitch_end - yaw_end`: in the shipped human data a median of
+  +0.17 s (IQR +0.03 to +0.37 s: the pitch ends a little after the yaw), and
+  negative when the pitch finishes first (the Nao's default controller, paper fig. 5);
 - smoothness: spectral arc length (SPARC, Balasubramanian et al. 2015) of the
   speed profile, and log dimensionless jerk (LDLJ); closer to 0 = smoother;
 - velocity-profile shape: the speed profile over the movement window,

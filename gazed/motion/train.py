@@ -149,6 +149,7 @@ def train_motion(trajs: list[np.ndarray], cfg: TrainConfig, alpha: tuple[float, 
     net, mlp_last = train_fixation(vae, x, alpha, cfg, (lambda e, p: progress("mlp", e, p)) if progress else None)
     ends = x.sum(axis=1)
     arrays = {**_export("enc", vae.encoder), **_export("dec", vae.decoder), **_export("mlp", net.net)}
+    arrays["latent_residuals"] = residuals(vae, net, x, alpha)
     arrays.update({
         "alpha": np.asarray(alpha, dtype=np.float64),
         "fps": np.float64(fps),
@@ -165,6 +166,15 @@ def train_motion(trajs: list[np.ndarray], cfg: TrainConfig, alpha: tuple[float, 
                             "pitch": [float(ends[:, 1].min()), float(ends[:, 1].max())]},
     }
     return TrainResult(arrays=arrays, info=info)
+
+
+def residuals(vae: TrajectoryVAE, net: FixationMLP, x: np.ndarray, alpha: tuple[float, float]) -> np.ndarray:
+    """(N, latent) float32: each training movement's encoder mean minus the MLP's
+    latent for its end point, the style a draw adds (`gazed.motion.generator`)."""
+    with torch.no_grad():
+        mu, _ = vae.encode(torch.as_tensor(x, dtype=torch.float32))
+        z = net(_fixation_inputs(x.sum(axis=1), alpha))
+    return (mu - z).numpy().astype(np.float32)
 
 
 def _round(d: dict) -> dict:

@@ -23,6 +23,7 @@ class Trajectory:
     requested: tuple[float, float] | None = None
     clamped: bool = False
     notes: tuple[str, ...] = field(default=())
+    seed: int | None = None          # the draw (MotionGenerator.generate), None: the model's mean
 
     def __post_init__(self) -> None:
         if self.yaw.shape != self.pitch.shape or self.yaw.ndim != 1:
@@ -79,7 +80,7 @@ class Trajectory:
         cut = pos[:n].copy()
         cut[-1] = pos[-1]
         return Trajectory(fps=self.fps, yaw=cut[:, 0], pitch=cut[:, 1], target=self.target,
-                          requested=self.requested, clamped=self.clamped, notes=self.notes)
+                          requested=self.requested, clamped=self.clamped, notes=self.notes, seed=self.seed)
 
     def offset(self, yaw0: float, pitch0: float) -> np.ndarray:
         """(T + 1, 2) absolute joint angles when started from pose (yaw0, pitch0)."""
@@ -93,4 +94,6 @@ class Trajectory:
             d["target"] = list(self.requested if self.requested is not None else self.end)
             if self.clamped:
                 d["clamped_to"] = list(self.target) if self.target is not None else list(self.end)
+        if self.seed is not None:
+            d["seed"] = int(self.seed)
         return d
