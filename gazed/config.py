@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveInt, ValidationError,
 
 from gazed import paper
 from gazed.errors import ConfigError, read_text
-from gazed.naoqi_api import MAX_FPS, NAO_CAMERA_HFOV_DEG, RESOLUTIONS
+from gazed.naoqi_api import MAX_FPS, NAO_CAMERA_HFOV_DEG, NAO_MICS, RESOLUTIONS
 from gazed.web.address import parse_listen
 
 ENV_CONFIG = "GAZED_CONFIG"
@@ -311,7 +311,7 @@ class HearingConfig(Section):
     @property
     def mic_count(self) -> int:
         """How many channels the array expects (gazed.hearing.hearing.array_positions has the positions)."""
-        return {"nao": 4, "stereo": 2}[self.mics] if isinstance(self.mics, str) else len(self.mics)
+        return {"nao": len(NAO_MICS), "stereo": 2}[self.mics] if isinstance(self.mics, str) else len(self.mics)
 
     @model_validator(mode="after")
     def _band(self):

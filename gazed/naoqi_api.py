@@ -105,6 +105,16 @@ IMAGE_FIELDS = ("width", "height", "layers", "colorspace", "seconds", "microseco
 NAO_CAMERA_HFOV_DEG = 60.9
 NAO_CAMERA_VFOV_DEG = 47.6
 
+# The Nao V5/V6 head microphones, metres, robot frame (x forward, y left, z up), relative to the
+# head joint (Aldebaran's "Microphone" hardware page; docs/world.md asks for a second look).
+NAO_MICS: tuple[tuple[float, float, float], ...] = (
+    (0.0313, 0.0343, 0.2066),    # front left
+    (0.0313, -0.0343, 0.2066),   # front right
+    (-0.0267, 0.0343, 0.2066),   # rear left
+    (-0.0267, -0.0343, 0.2066),  # rear right
+)
+NAO_MIC_NAMES = ("front-left", "front-right", "rear-left", "rear-right")
+
 # ALAudioDevice: setClientPreferences' channel flags; the formats it delivers (all four channels at
 # 48 kHz, or one at 16 kHz; 170 ms buffers: 8192 samples a channel at 48 kHz)
 ALLCHANNELS, LEFTCHANNEL, RIGHTCHANNEL, FRONTCHANNEL, REARCHANNEL = 0, 1, 2, 3, 4

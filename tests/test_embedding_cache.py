@@ -19,7 +19,7 @@ from gazed.errors import ConfigError, GazedError
 from gazed.perception.asd_model import AsdModel
 from gazed.perception.embedding_cache import EmbeddingCache
 from gazed.perception.scorer import SILENT_LOGIT
-from helpers import MODELS, ROOT, simulate, write_toml
+from helpers import MODELS, ROOT, SLOW_CPU, simulate, write_toml
 
 SCENE = ROOT / "gazed" / "assets" / "demo_scene.mp4"
 
@@ -106,3 +106,19 @@ def test_a_simulated_run_over_stored_results_writes_the_same_record(tmp_path):
     assert len(scored) >= 4 and all(f["score"] != SILENT_LOGIT for r in scored for f in r["faces"])
     assert len(stored) >= 4                                    # a batch per scored tick
     assert {p: p.stat().st_mtime_ns for p in folder.rglob("*.npy")} == stored   # read, not written again
+
+
+def test_gazed_sim_says_how_often_the_store_was_read(tmp_path, capsys):
+    """The hits and misses reach the run's summary (`gazed sim --json`): a first run fills the
+    store, a second over the same pictures only reads it."""
+    from gazed.cli import main as cli_main
+
+    cfg = write_toml(tmp_path / "c.toml", {"camera": {"mount": "static"},
+                                           "asd": {"threads": 1, "embedding_cache": str(tmp_path / "store")}})
+    argv = ["--config", str(cfg), "sim", "--source", str(SCENE), "--duration", "4", "--cost", str(SLOW_CPU), "--json"]
+    assert cli_main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert cli_main(argv) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert first["embedding_cache_misses"] >= 2 and first["embedding_cache_hits"] == 0
+    assert second["embedding_cache_hits"] == first["embedding_cache_misses"] and second["embedding_cache_misses"] == 0

@@ -33,9 +33,9 @@ from gazed.config import parse_config
 from gazed.errors import ConfigError
 from gazed.fakenao.stage import nao_world
 from gazed.frames import AudioChunk
+from gazed.naoqi_api import NAO_MIC_NAMES
 from gazed.world import DEMO_ROOM
 from gazed.world.room import load_room
-from gazed.world.sound import NAO_MIC_NAMES
 from gazed.world.world import World
 from helpers import PATIENCE_S, free_port, wait_health, wait_until, write_toml
 

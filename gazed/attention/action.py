@@ -86,9 +86,10 @@ class ActionModel:
     def on(self, p: Place, yaw: float) -> bool:
         return abs(_wrap(p.yaw - yaw)) <= max(ON_DEG, 0.6 * p.half_yaw)
 
-    def value(self, o: Option, belief: Mapping[int, float], people: Sequence[Place], head: float) -> float:
-        """Expected seconds on the speaker within the horizon, were the head to go to `o`."""
-        t_move = move_time(_wrap(o.yaw - head))
+    def value(self, o: Option, belief: Mapping[int, float], people: Sequence[Place]) -> float:
+        """Expected seconds on the speaker within the horizon, were the head to go to `o`
+        (its `move_s` set: the time the move there takes)."""
+        t_move = o.move_s
         total = 0.0
         for p in people:
             b = belief.get(p.id, 0.0)
@@ -143,7 +144,7 @@ class ActionModel:
         opts = self.options(people, head, explore, pitch, toward_voice)
         for o in opts:
             o.move_s = move_time(_wrap(o.yaw - head[0]))
-            o.value = self.value(o, belief, people, head[0])
+            o.value = self.value(o, belief, people)
             if current is not None and abs(_wrap(o.yaw - current[0])) < ON_DEG:
                 o.value += self.stick_s
         return max(opts, key=lambda o: (o.value, -o.move_s)), opts

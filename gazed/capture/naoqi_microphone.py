@@ -6,7 +6,7 @@ docs/robot.md, "The Nao's camera and microphones").
 buffer (4 x 8192 samples, interleaved int16) becomes the daemon's mono input (the mean of
 the four, low-passed and decimated to `[audio] rate`) on one contiguous time line, and the
 four channels go to `channel_listeners` (`(t, samples (4, n) int16, 48000)`, in
-`gazed.world.sound.NAO_MIC_NAMES` order: front left, front right, rear left, rear right).
+`gazed.naoqi_api.NAO_MIC_NAMES` order: front left, front right, rear left, rear right).
 The robot's stamps become the daemon's time through `RobotClock`, shared with the camera.
 Waiting for the robot and reopening: `naoqi_link`.
 """
@@ -32,8 +32,7 @@ from gazed.capture.naoqi_link import TIMINGS_KEEP, RobotLink, percentiles_ms
 from gazed.capture.robot_clock import RobotClock, stamp_seconds
 from gazed.errors import DeviceError
 from gazed.frames import AudioChunk
-from gazed.naoqi_api import QiHost, first_line
-from gazed.world.sound import NAO_MIC_NAMES
+from gazed.naoqi_api import NAO_MIC_NAMES, QiHost, first_line
 
 qi = qiutil.import_qi()
 log = logging.getLogger("gazed")

@@ -64,7 +64,8 @@ def main(args: argparse.Namespace, config: Config) -> int:
            "scored": summary["scored"], "late_ticks": summary["late_ticks"],
            "dropped_snapshots": summary["dropped_snapshots"], "moves": summary["moves"],
            "skipped_fixations": summary["skipped_fixations"],
-           "scorer_ms_p50": summary["scorer_ms_p50"], "record": args.record}
+           "scorer_ms_p50": summary["scorer_ms_p50"], "record": args.record,
+           **{k: summary[k] for k in ("embedding_cache_hits", "embedding_cache_misses") if k in summary}}
     report = _report(args, config) if args.record else None
     if args.json:
         print(json.dumps({**out, **({"report": report[0]} if report else {})}, indent=2))

@@ -288,6 +288,8 @@ class Telemetry(Observer):
             "moves": self.moves, "skipped_fixations": self.skipped, "stays": self.stays,
             "frames_dropped": sum(s.stats.frames_dropped for s in self.sources),
             "audio_overruns": sum(s.stats.audio_overruns for s in self.sources),
+            **{k: int(self.timings[k]) for k in ("embedding_cache_hits", "embedding_cache_misses")
+               if k in self.timings},
         }
 
 

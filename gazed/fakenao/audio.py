@@ -27,12 +27,12 @@ from gazed.naoqi_api import (
     CHANNEL_ORDER,
     FRONTCHANNEL,
     LEFTCHANNEL,
+    NAO_MIC_NAMES,
     ONE_CHANNEL_RATE,
     REARCHANNEL,
     RIGHTCHANNEL,
     import_qi,
 )
-from gazed.world.sound import NAO_MIC_NAMES
 
 qi = import_qi()
 

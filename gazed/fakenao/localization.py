@@ -35,8 +35,7 @@ from gazed.fakenao.audio import FakeAudio
 from gazed.fakenao.memory import FakeMemory
 from gazed.fakenao.stage import RobotClock, Stage
 from gazed.hearing.tdoa import SoundDetector, locate
-from gazed.naoqi_api import ALL_CHANNELS_RATE, import_qi
-from gazed.world.sound import NAO_MIC_NAMES, NAO_MICS
+from gazed.naoqi_api import ALL_CHANNELS_RATE, NAO_MIC_NAMES, NAO_MICS, import_qi
 
 qi = import_qi()
 log = logging.getLogger("gazed.fakenao")

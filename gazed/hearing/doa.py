@@ -4,7 +4,7 @@ pyroomacoustics' estimators (`pyroomacoustics.doa`: NormMUSIC by default,
 MUSIC or SRP-PHAT) on the STFT of the array's channels, over a circle of
 candidate azimuths in the array's plane. The array is given in the head
 frame (metres, x forward, y left, z up; the Nao's four head microphones by
-default, `gazed.world.sound.NAO_MICS`): they lie in one horizontal plane, so
+default, `gazed.naoqi_api.NAO_MICS`): they lie in one horizontal plane, so
 the estimate is an azimuth in the head's frame (+ = left), from -180 to 180,
 and the robot-frame direction is that plus the head's yaw at the block's time
 (`to_robot`; the head's pitch tilts the plane, which moves a source near the

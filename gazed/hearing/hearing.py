@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Any, Callable
 from gazed.aio import post
 from gazed.hearing.direction import ArrayDirections, Direction, DirectionSource
 from gazed.hearing.vad import RATES, VoiceActivity, VoiceState, WebRtcVad
-from gazed.world.sound import NAO_MICS, stereo_pair
+from gazed.naoqi_api import NAO_MICS
+from gazed.world.sound import stereo_pair
 
 if TYPE_CHECKING:
     from gazed.config import HearingConfig

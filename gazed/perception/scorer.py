@@ -71,6 +71,7 @@ from gazed.frames import Snapshot
 from gazed.hardware import OtherLoad
 from gazed.paths import models_dir as default_models_dir
 from gazed.perception import crops as C
+from gazed.perception.embedding_cache import EmbeddingCache
 from gazed.perception.faces import FaceFinder
 from gazed.perception.mfcc import mfcc, samples_for_frames
 from gazed.perception.resample import grid, resample_audio
@@ -94,6 +95,7 @@ class ModelLike(Protocol):
     (`gazed.perception.asd_model.AsdModel`)."""
 
     contended: bool          # other processes hold a core: its threads must not spin
+    cache: EmbeddingCache | None   # the visual encoder's stored results (`[asd] embedding_cache`), if any
 
 
 @dataclass(frozen=True, slots=True)
@@ -384,6 +386,9 @@ class SpeakerScorer:
                    "faces_run": faces_run, "audio_dbfs": round(level, 1) if np.isfinite(level) else -200.0}
         if self.meter is not None:
             timings = self.meter(timings)
+        if self.model.cache is not None:       # counts, not costs: after the meter, so no profile charges them
+            timings["embedding_cache_hits"] = self.model.cache.hits
+            timings["embedding_cache_misses"] = self.model.cache.misses
         if faces_run:
             self.cost.add(timings["total"] - timings["model"], timings["model"], faces_run)
         self.timings = timings

@@ -29,15 +29,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-# The Nao V5/V6 head microphones, metres, robot frame (x forward, y left, z up), relative to the
-# head joint (Aldebaran's "Microphone" hardware page; docs/world.md asks for a second look).
-NAO_MICS: tuple[tuple[float, float, float], ...] = (
-    (0.0313, 0.0343, 0.2066),    # front left
-    (0.0313, -0.0343, 0.2066),   # front right
-    (-0.0267, 0.0343, 0.2066),   # rear left
-    (-0.0267, -0.0343, 0.2066),  # rear right
-)
-NAO_MIC_NAMES = ("front-left", "front-right", "rear-left", "rear-right")
+from gazed.naoqi_api import NAO_MICS
+
 # A stereo USB microphone or webcam on the head: two capsules across it, left first (a webcam's
 # are typically 4-12 cm apart), at the height of the Nao's own.
 STEREO_SPACING_M = 0.1
