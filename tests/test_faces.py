@@ -3,6 +3,7 @@
 
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -209,7 +210,8 @@ def test_one_face_per_person_in_world_frames_and_the_first_scored_snapshots(tmp_
     # the daemon's scorer over 30 fps world frames, 1 s buffers every 0.5 s (silent: the ASD model
     # is not run, faces are still detected and tracked)
     cfg = Config()
-    scorer = SpeakerScorer(MODELS, cfg.asd, cfg.faces, model=object(), realtime=True, hfov_deg=cam.hfov_deg)
+    never_run = SimpleNamespace(contended=False, cache=None)     # what ModelLike declares; silent: not called
+    scorer = SpeakerScorer(MODELS, cfg.asd, cfg.faces, model=never_run, realtime=True, hfov_deg=cam.hfov_deg)
     try:
         first = scorer.finder.find(image)
         assert one_each([d.box for d in first]), first
