@@ -199,8 +199,12 @@ def test_click_a_face_and_the_head_goes_there_pause_and_resume(page, tmp_path):
     px, py = -r * math.sin(math.radians(person["yaw"])), -r * math.cos(math.radians(person["yaw"]))
     ActionChains(d).move_to_element_with_offset(m, int(px * m.rect["width"] / size),
                                                 int(py * m.rect["height"] / size)).click().perform()
+    # the page sends the person's direction as it knows it when clicked: the map refines it as
+    # faces are scored, so it may have moved a little since `s` (people are ~27 deg apart here)
+    others = [p["yaw"] for p in s["people"] if p is not person]
     wait_until(lambda: [r for r in read_jsonl(record) if r["type"] == "operator" and r["action"] == "look"
-                        and "face_id" not in r and abs(r["yaw"] - person["yaw"]) < 0.1],
+                        and "face_id" not in r and abs(r["yaw"] - person["yaw"]) < 3.0
+                        and all(abs(r["yaw"] - y) > abs(r["yaw"] - person["yaw"]) for y in others)],
                what="a look at the person clicked on the map")
     d.find_element("id", "resume").click()
     wait_until(lambda: js(page, "window.gazed.state.controls.paused") is False, what="the page to show 'resumed'")
