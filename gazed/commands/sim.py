@@ -21,6 +21,7 @@ from pathlib import Path
 
 from gazed.config import Config
 from gazed.daemon.lean import defer_matplotlib
+from gazed.daemon.telemetry import CACHE_COUNTS
 from gazed.errors import GazedError
 from gazed.sim import CostProfile, seeded, simulate
 
@@ -65,7 +66,7 @@ def main(args: argparse.Namespace, config: Config) -> int:
            "dropped_snapshots": summary["dropped_snapshots"], "moves": summary["moves"],
            "skipped_fixations": summary["skipped_fixations"],
            "scorer_ms_p50": summary["scorer_ms_p50"], "record": args.record,
-           **{k: summary[k] for k in ("embedding_cache_hits", "embedding_cache_misses") if k in summary}}
+           **{k: summary[k] for k in CACHE_COUNTS if k in summary}}
     report = _report(args, config) if args.record else None
     if args.json:
         print(json.dumps({**out, **({"report": report[0]} if report else {})}, indent=2))

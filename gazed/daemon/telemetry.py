@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from gazed.hearing import Hearing
 
 KEEP_UP = 0.75            # scoring slower than this share of 1 / interval_s (over 10 s): degraded
+CACHE_COUNTS = ("embedding_cache_hits", "embedding_cache_misses")   # the scorer's timings that are counts
 QUIET_S = 3.0             # nothing scored for this long (at least 6 intervals): degraded
 
 
@@ -288,8 +289,7 @@ class Telemetry(Observer):
             "moves": self.moves, "skipped_fixations": self.skipped, "stays": self.stays,
             "frames_dropped": sum(s.stats.frames_dropped for s in self.sources),
             "audio_overruns": sum(s.stats.audio_overruns for s in self.sources),
-            **{k: int(self.timings[k]) for k in ("embedding_cache_hits", "embedding_cache_misses")
-               if k in self.timings},
+            **{k: int(self.timings[k]) for k in CACHE_COUNTS if k in self.timings},
         }
 
 

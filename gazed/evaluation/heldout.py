@@ -54,7 +54,6 @@ from gazed.evaluation.folds import RADIUS_DEG, REPEAT_MIN, Folds, end_point_clus
 from gazed.evaluation.motion import MovementSet
 from gazed.motion import data, metrics
 from gazed.motion.generator import MotionGenerator, correct_endpoint
-from gazed.motion.trajectory import Trajectory
 
 DRAWS = 5
 SCALES = (0.0, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5)   # variability scales tried on each training fold
@@ -73,16 +72,11 @@ def feature_matrix(table: dict[str, np.ndarray]) -> np.ndarray:
     return np.stack([table[k] for k in FEATURES], axis=1)
 
 
-def planned(gen: MotionGenerator, targets: np.ndarray, seeds: Sequence[int | None] | None,
-            settle_tol_deg: float | None = None) -> list[np.ndarray]:
-    """The model's deltas to each target, the whole 2 s (the planned movement), or cut
-    where it has settled as `Mover` plays it (`settle_tol_deg`). The cut is not what is
-    scored as planned: its last step jumps by up to the tolerance, which the measures
-    read as speed (the servo smooths it; the executed rows show what is left)."""
-    d = gen.generate_deltas(targets, seeds=seeds)
-    if settle_tol_deg is None:
-        return list(d)
-    return [Trajectory.from_deltas(x, gen.fps).settled(settle_tol_deg).deltas for x in d]
+def planned(gen: MotionGenerator, targets: np.ndarray, seeds: Sequence[int | None] | None) -> list[np.ndarray]:
+    """The model's deltas to each target, the whole 2 s (the planned movement). Not cut where
+    it settles as `Mover` plays it: that cut's last step jumps by up to `settle_tol_deg`, which
+    the measures read as speed (the servo smooths it; the executed rows show what is left)."""
+    return list(gen.generate_deltas(targets, seeds=seeds))
 
 
 def choose_scale(gen: MotionGenerator, train_moves: list[np.ndarray], fps: float, *, draws: int = DRAWS,

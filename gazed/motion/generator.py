@@ -28,7 +28,7 @@ movement's encoder mean minus the fixation MLP's output for its end point. A
 draw adds one of them, picked at random and scaled by s, to the MLP's latent:
 z = MLP(target) + s * r_J. Sampling the residuals themselves (not a Gaussian
 fitted to them) keeps their correlations and the collapsed dimensions at
-zero; s > 1 makes up for the decoder's blur (docs/motion.md). A draw is a
+zero; the scale is chosen on training folds (docs/motion.md). A draw is a
 pure function of (target, seed): the daemon draws a new seed for every move
 and writes it in the record, so any move can be generated again.
 
@@ -226,9 +226,13 @@ class MotionGenerator:
         self.info = info or {}
         res = arrays.get("latent_residuals")
         self.residuals = None if res is None else np.asarray(res, dtype=np.float64).reshape(-1, self.latent_dim)
+        self.variability = self._usable(variability)
+
+    def _usable(self, variability: float) -> float:
+        """`variability` as this model can apply it: 0 without stored residuals."""
         if variability < 0:
             raise ValueError("variability must be >= 0")
-        self.variability = float(variability) if self.residuals is not None and len(self.residuals) else 0.0
+        return float(variability) if self.residuals is not None and len(self.residuals) else 0.0
 
     # ---- loading ---------------------------------------------------------
     @classmethod
@@ -268,9 +272,7 @@ class MotionGenerator:
         """The same networks with another variability scale (evaluation, the operator)."""
         other = object.__new__(MotionGenerator)
         other.__dict__.update(self.__dict__)
-        if variability < 0:
-            raise ValueError("variability must be >= 0")
-        other.variability = float(variability) if self.residuals is not None and len(self.residuals) else 0.0
+        other.variability = self._usable(variability)
         return other
 
     # ---- the networks ----------------------------------------------------
@@ -380,11 +382,3 @@ class MotionGenerator:
                                       clamped=plan.clamped, notes=tuple(notes),
                                       seed=seed if self.variability > 0 else None)
 
-
-def latent_residuals(gen: MotionGenerator, moves: list[np.ndarray]) -> np.ndarray:
-    """(N, latent) encoder means of `moves` minus the fixation MLP's latents of
-    their end points: the style the end point does not predict (module doc)."""
-    from gazed.motion import data  # the dataset helpers are not needed to generate
-
-    padded = data.pad(moves, gen.length)
-    return gen.encode(padded) - gen.latent(padded.sum(axis=1))
